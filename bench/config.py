@@ -1,0 +1,159 @@
+"""Typed config schemas (registered in Hydra's ConfigStore) and the checks run before any work.
+
+The YAML files under conf/ are validated against these dataclasses, so a typo or a wrong type
+fails at start. `validate` adds the checks a type cannot express (ranges, devices).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Dict, List, Optional
+
+from hydra.core.config_store import ConfigStore
+from omegaconf import MISSING
+
+
+class ConfigError(ValueError):
+    """A config value is invalid; the message names the key, the value and what is valid."""
+
+
+@dataclass
+class NetConfig:
+    kind: str = "mlp"                      # mlp | conv
+    encoder_hidden: List[int] = field(default_factory=lambda: [300, 300])
+    decoder_hidden: List[int] = field(default_factory=lambda: [300, 300])
+
+
+@dataclass
+class TransitionConfig:
+    """The appendix's l1..l7 (l4 = 2 n_z and l7 = 2 n_z + n_z n_u + n_z are derived)."""
+    l1: int = 100
+    l2: int = 5
+    l3: int = 100
+    l5: int = 20
+    l6: int = 20
+
+
+@dataclass
+class EnvConfig:
+    name: str = MISSING
+    n_z: int = MISSING
+    n_train: int = MISSING                 # the paper's training-set size
+    n_test: int = 1000
+    T: int = MISSING                       # planning horizon (real steps per episode)
+    mpc_horizon: int = MISSING             # H, the iLQR look-ahead of each receding-horizon step
+    net: NetConfig = field(default_factory=NetConfig)
+    transition: TransitionConfig = field(default_factory=TransitionConfig)
+    physics: Dict[str, Any] = field(default_factory=dict)       # domain parameters
+    model_params: Dict[str, Any] = field(default_factory=dict)  # per-model overrides, e.g. rce:
+
+
+@dataclass
+class ModelConfig:
+    name: str = MISSING
+    params: Dict[str, Any] = field(default_factory=dict)        # constructor keywords
+
+
+@dataclass
+class ProfileConfig:
+    name: str = MISSING
+    epochs: int = MISSING
+    batch_size: int = 128
+    lr: float = 5e-4
+    weight_decay: float = 0.0
+    width_scale: float = 1.0               # hidden-layer widths x this (smoke: tiny nets)
+    n_train: Optional[int] = None          # None: the env's (paper) count
+    n_test: Optional[int] = None           # None: the env's
+    T: Optional[int] = None                # None: the env's planning horizon
+    mpc_horizon: Optional[int] = None      # None: the env's
+    ilqr_iters: int = 5
+    seeds: int = 20                        # seeds of a sweep (tables)
+
+
+@dataclass
+class PlanConfig:
+    episodes: int = 1                      # planning episodes per run, batched in one iLQR call
+    latent_q: float = 1.0                  # latent cost Q_z = latent_q * I / |z_start - z_goal|^2
+    latent_r: float = 0.01                 # latent cost R_z = latent_r * I / |u_max|^2
+    final_weight: float = 1.0              # terminal cost = final_weight * Q_z
+    jacobian: str = "model"                # model: the model's own (A, B, c); autodiff: jacrev
+
+
+@dataclass
+class Config:
+    model: ModelConfig = field(default_factory=ModelConfig)
+    env: EnvConfig = field(default_factory=EnvConfig)
+    profile: ProfileConfig = field(default_factory=ProfileConfig)
+    plan: PlanConfig = field(default_factory=PlanConfig)
+    noise: float = 0.0                     # process-noise level (the paper's Sigma column)
+    seed: int = 0
+    device: str = "cpu"                    # cpu | cuda | auto
+    threads: int = 0                       # torch threads; 0: all cores
+    results_dir: str = "results"
+    progress: bool = True                  # progress bars on a terminal
+
+
+def register_configs() -> None:
+    ConfigStore.instance().store(name="schema", node=Config)
+
+
+DEVICES = ("cpu", "cuda", "auto")
+JACOBIANS = ("model", "autodiff")
+
+
+def _check(ok: bool, key: str, value: Any, valid: str) -> None:
+    if not ok:
+        raise ConfigError(f"invalid value for {key}: {value!r}; valid: {valid}")
+
+
+def validate(cfg) -> None:
+    """Range and choice checks that the schema's types cannot express."""
+    _check(cfg.noise >= 0, "noise", cfg.noise, "a float >= 0 (the paper uses 0, 1, 2, 5)")
+    _check(cfg.seed >= 0, "seed", cfg.seed, "an integer >= 0")
+    _check(cfg.device in DEVICES, "device", cfg.device, " | ".join(DEVICES))
+    _check(cfg.threads >= 0, "threads", cfg.threads, "an integer >= 0 (0: all cores)")
+    _check(cfg.env.n_z >= 1, "env.n_z", cfg.env.n_z, "an integer >= 1")
+    _check(cfg.profile.epochs >= 0, "profile.epochs", cfg.profile.epochs, "an integer >= 0")
+    _check(cfg.profile.batch_size >= 1, "profile.batch_size", cfg.profile.batch_size, "an integer >= 1")
+    _check(cfg.profile.lr > 0, "profile.lr", cfg.profile.lr, "a float > 0")
+    _check(cfg.profile.width_scale > 0, "profile.width_scale", cfg.profile.width_scale, "a float > 0")
+    _check(cfg.profile.ilqr_iters >= 1, "profile.ilqr_iters", cfg.profile.ilqr_iters, "an integer >= 1")
+    _check(cfg.profile.seeds >= 1, "profile.seeds", cfg.profile.seeds, "an integer >= 1")
+    for key in ("n_train", "n_test", "T", "mpc_horizon"):
+        value = cfg.profile[key]
+        _check(value is None or value >= 1, f"profile.{key}", value, "null or an integer >= 1")
+    _check(cfg.env.n_train >= 1, "env.n_train", cfg.env.n_train, "an integer >= 1")
+    _check(cfg.env.T >= 1, "env.T", cfg.env.T, "an integer >= 1")
+    _check(cfg.env.mpc_horizon >= 1, "env.mpc_horizon", cfg.env.mpc_horizon, "an integer >= 1")
+    _check(cfg.plan.episodes >= 1, "plan.episodes", cfg.plan.episodes, "an integer >= 1")
+    _check(cfg.plan.jacobian in JACOBIANS, "plan.jacobian", cfg.plan.jacobian, " | ".join(JACOBIANS))
+    if cfg.device == "cuda":
+        import torch
+
+        _check(torch.cuda.is_available(), "device", cfg.device,
+               "cpu or auto (no CUDA GPU is visible to torch on this machine)")
+
+
+@dataclass(frozen=True)
+class Sizes:
+    """Values derived from the env and the profile in one place (the profile may shrink them)."""
+    n_train: int
+    n_test: int
+    T: int
+    mpc_horizon: int
+
+
+def derived_sizes(cfg) -> Sizes:
+    p, e = cfg.profile, cfg.env
+    T = p.T if p.T is not None else e.T
+    H = p.mpc_horizon if p.mpc_horizon is not None else e.mpc_horizon
+    return Sizes(
+        n_train=p.n_train if p.n_train is not None else e.n_train,
+        n_test=p.n_test if p.n_test is not None else e.n_test,
+        T=T,
+        mpc_horizon=min(H, T),
+    )
+
+
+def noise_label(noise: float) -> str:
+    """The noise level as it appears in run paths: 0, 1, 2, 0.5 (never 2.0 vs 2 twice)."""
+    return f"{float(noise):g}"

@@ -1,0 +1,125 @@
+"""Datasets of triples (x_t, u_t, x_{t+1}) with the true states beside them, cached on disk.
+
+Sampling (SPEC section 2): states uniformly over the domain's valid box, actions uniformly over
+the action box; two-frame domains sample s_{t-1}, reach s_t with a random action, then apply
+u_t. The cache key holds everything that determines the data (domain parameters, the noise as a
+float, sample count, seed, split, code version), so two noise levels never share an entry.
+Images are stored as uint8 (greyscale x 255) and turned into float32 per batch.
+"""
+from __future__ import annotations
+
+import json
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from bench.domains.base import Domain
+from bench.io import atomic_write, atomic_write_json, sha256_file, stable_hash
+
+log = logging.getLogger(__name__)
+
+DATA_VERSION = 1
+TEST_SEED_OFFSET = 1_000_003  # the held-out split: same generator, another seed
+RENDER_CHUNK = 1024
+
+
+@dataclass
+class Dataset:
+    """Tensors of one split: x, x_next uint8 [N, C, H, W]; u float32 [N, n_u]; s, s_next float64."""
+
+    x: torch.Tensor
+    u: torch.Tensor
+    x_next: torch.Tensor
+    s: torch.Tensor
+    s_next: torch.Tensor
+
+    def __len__(self) -> int:
+        return self.u.shape[0]
+
+    def batch(self, idx: torch.Tensor, device: torch.device) -> dict[str, torch.Tensor]:
+        """Images as float32 in [0, 1] on `device` (the uint8 -> float conversion is per batch)."""
+        return {
+            "x": self.x[idx].to(device, non_blocking=True).float().div_(255.0),
+            "u": self.u[idx].to(device, non_blocking=True),
+            "x_next": self.x_next[idx].to(device, non_blocking=True).float().div_(255.0),
+        }
+
+    def to(self, device: torch.device) -> "Dataset":
+        return Dataset(*(getattr(self, k).to(device) for k in ("x", "u", "x_next", "s", "s_next")))
+
+
+def to_uint8(images: np.ndarray) -> np.ndarray:
+    return np.clip(np.rint(images * 255.0), 0, 255).astype(np.uint8)
+
+
+def generate(domain: Domain, n: int, seed: int) -> dict[str, np.ndarray]:
+    """Sample n triples from `domain` with a generator seeded by `seed`."""
+    rng = np.random.default_rng(seed)
+    if domain.n_frames == 2:
+        s_prev = domain.sample_states(rng, n)                           # [n, ds]
+        s = domain.step(s_prev, domain.sample_actions(rng, n), rng)
+    else:
+        s_prev, s = None, domain.sample_states(rng, n)
+    u = domain.sample_actions(rng, n)                                   # [n, du]
+    s_next = domain.step(s, u, rng)
+    x = np.empty((n, *domain.obs_shape), np.uint8)
+    x_next = np.empty_like(x)
+    for lo in range(0, n, RENDER_CHUNK):
+        hi = min(n, lo + RENDER_CHUNK)
+        prev = None if s_prev is None else s_prev[lo:hi]
+        x[lo:hi] = to_uint8(domain.observe(prev, s[lo:hi]))
+        x_next[lo:hi] = to_uint8(domain.observe(s[lo:hi], s_next[lo:hi]))
+    return {"x": x, "u": u.astype(np.float32), "x_next": x_next, "s": s, "s_next": s_next}
+
+
+def cache_key(domain: Domain, n: int, seed: int, split: str) -> dict:
+    return {"domain": domain.name, "physics": domain.params, "noise": float(domain.noise),
+            "n": int(n), "seed": int(seed), "split": split, "obs_shape": list(domain.obs_shape),
+            "version": DATA_VERSION}
+
+
+def load_or_generate(domain: Domain, n: int, seed: int, split: str, cache_dir: Path | None) -> Dataset:
+    """The split's dataset from the cache, or generated (and cached) when absent or corrupt."""
+    split_seed = seed if split == "train" else seed + TEST_SEED_OFFSET
+    key = cache_key(domain, n, split_seed, split)
+    if cache_dir is None:
+        return _to_dataset(generate(domain, n, split_seed))
+    digest = stable_hash(key)[:20]
+    path = Path(cache_dir) / domain.name / f"{split}-{digest}.npz"
+    meta_path = path.with_suffix(".json")
+    arrays = _read_cache(path, meta_path, key)
+    if arrays is None:
+        arrays = generate(domain, n, split_seed)
+        atomic_write(path, lambda tmp: _save_npz(tmp, arrays))
+        atomic_write_json(meta_path, {"key": key, "sha256": sha256_file(path)})
+    return _to_dataset(arrays)
+
+
+def _save_npz(tmp: Path, arrays: dict[str, np.ndarray]) -> None:
+    with open(tmp, "wb") as f:  # a file object: np.savez would append .npz to a path
+        np.savez(f, **arrays)
+
+
+def _read_cache(path: Path, meta_path: Path, key: dict) -> dict[str, np.ndarray] | None:
+    if not path.exists():
+        return None
+    try:
+        meta = json.loads(meta_path.read_text())
+        if meta.get("key") != key:
+            raise ValueError("its key does not match this dataset's")
+        if sha256_file(path) != meta.get("sha256"):
+            raise ValueError("its checksum does not match (truncated or altered)")
+        with np.load(path, allow_pickle=False) as f:
+            return {k: f[k] for k in ("x", "u", "x_next", "s", "s_next")}
+    except (OSError, ValueError, KeyError) as err:
+        log.warning("dataset cache %s is unusable (%s); regenerating it", path, err)
+        return None
+
+
+def _to_dataset(a: dict[str, np.ndarray]) -> Dataset:
+    return Dataset(x=torch.from_numpy(a["x"]), u=torch.from_numpy(a["u"]),
+                   x_next=torch.from_numpy(a["x_next"]), s=torch.from_numpy(a["s"]),
+                   s_next=torch.from_numpy(a["s_next"]))

@@ -1,0 +1,49 @@
+"""Planning episodes on the real (noisy) system: the planning loss (Eq. 9) and success."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from bench.domains.base import Domain, success_from_trajectory
+from bench.policies import Policy
+
+
+@dataclass
+class EpisodeResult:
+    states: np.ndarray     # [T+1, B, ds] true states, start first
+    actions: np.ndarray    # [T, B, du] actions applied
+    goal: np.ndarray       # [B, ds]
+    plan_loss: np.ndarray  # [B]
+    success: np.ndarray    # [B] bool
+
+
+def planning_loss(domain: Domain, states: np.ndarray, actions: np.ndarray, goal: np.ndarray) -> np.ndarray:
+    """J = sum_{t=1}^{T} (s_t - s_f)^T Q (s_t - s_f) + u_{t-1}^T R u_{t-1} (Eq. 9), per episode [B]."""
+    d = states[1:] - goal[None]                                          # [T, B, ds]
+    state_cost = np.einsum("tbi,ij,tbj->b", d, domain.cost_Q, d)
+    action_cost = np.einsum("tbi,ij,tbj->b", actions, domain.cost_R, actions)
+    return state_cost + action_cost
+
+
+def run_episodes(domain: Domain, policy: Policy, start: np.ndarray, goal: np.ndarray, T: int,
+                 rng: np.random.Generator, progress=None) -> EpisodeResult:
+    """Run B episodes of T real steps in lockstep; the policy plans all of them at once."""
+    two = domain.n_frames == 2
+    s = start.copy()
+    obs = domain.observe(s if two else None, s)                          # at rest: s_prev = s
+    policy.reset(obs, s, domain.observe(goal if two else None, goal), goal)
+    states, actions = [s], []
+    for _ in range(T):
+        u = np.clip(policy.act(obs, s), domain.action_low, domain.action_high)
+        s_next = domain.step(s, u, rng)
+        obs = domain.observe(s if two else None, s_next)
+        s = s_next
+        states.append(s)
+        actions.append(u)
+        if progress is not None:
+            progress.update(1)
+    states_a, actions_a = np.stack(states), np.stack(actions)
+    inside = np.stack([domain.in_goal(x, goal) for x in states_a[1:]])   # [T, B]
+    return EpisodeResult(states_a, actions_a, goal, planning_loss(domain, states_a, actions_a, goal),
+                         success_from_trajectory(inside))

@@ -1,0 +1,53 @@
+"""Held-out metrics of a learned model: reconstruction and prediction BCE, and latent_r2."""
+from __future__ import annotations
+
+import torch
+
+from bench.data import Dataset
+from rce.gaussian import bce_with_logits_sum
+from rce.latent import LatentModel
+
+
+@torch.no_grad()
+def latent_means(model: LatentModel, data: Dataset, device: torch.device, which: str = "x",
+                 batch_size: int = 512) -> torch.Tensor:
+    """Encoder means of every observation of the split: [N, n_z] on the CPU."""
+    out = []
+    for lo in range(0, len(data), batch_size):
+        idx = torch.arange(lo, min(len(data), lo + batch_size))
+        out.append(model.encode(data.batch(idx, device)[which])[0].cpu())
+    return torch.cat(out)
+
+
+@torch.no_grad()
+def prediction_losses(model: LatentModel, data: Dataset, device: torch.device,
+                      batch_size: int = 512) -> dict[str, float]:
+    """Reconstruction: BCE(x_t | dec(mu(x_t))); prediction: BCE(x_{t+1} | dec(step(mu(x_t), u_t))).
+
+    Both are summed over pixels and averaged over the split's samples (SPEC section 1); the
+    encoder's mean is decoded, so the numbers do not depend on a sampling seed.
+    """
+    recon = pred = 0.0
+    for lo in range(0, len(data), batch_size):
+        idx = torch.arange(lo, min(len(data), lo + batch_size))
+        b = data.batch(idx, device)
+        z = model.encode(b["x"])[0]
+        recon += float(bce_with_logits_sum(model.decode(z), b["x"]).sum())
+        pred += float(bce_with_logits_sum(model.decode(model.step(z, b["u"])), b["x_next"]).sum())
+    return {"recon_loss": recon / len(data), "pred_loss": pred / len(data)}
+
+
+def linear_r2(z: torch.Tensor, s: torch.Tensor) -> float:
+    """R^2 of the least-squares affine map z -> s, averaged uniformly over the state coordinates.
+
+    1 - SS_res / SS_tot per coordinate: how much of the true state a linear read-out of the
+    latent means explains (1: the embedding keeps the state up to an affine map).
+    """
+    z = z.double()
+    s = s.double()
+    design = torch.cat([z, torch.ones(len(z), 1, dtype=z.dtype)], 1)    # [N, n_z + 1]
+    coef = torch.linalg.lstsq(design, s).solution
+    resid = s - design @ coef
+    ss_res = (resid**2).sum(0)
+    ss_tot = ((s - s.mean(0)) ** 2).sum(0).clamp_min(1e-12)
+    return float((1.0 - ss_res / ss_tot).mean())

@@ -1,0 +1,71 @@
+"""The model registry: every method a table compares, learned or not, behind one entry type.
+
+A learned entry builds a LatentModel that the trainer fits; every entry makes a policy for the
+planning episodes. bench/ reaches rce/ and baselines/ only through this file.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Callable, Optional
+
+import numpy as np
+import torch
+
+from baselines.e2c import E2C
+from bench.domains.base import Domain
+from bench.policies import LatentMPCPolicy, OracleMPCPolicy, Policy, RandomPolicy
+from bench.registry import Registry
+from rce.latent import LatentModel
+from rce.model import RCE
+
+
+@dataclass(frozen=True)
+class ModelEntry:
+    """How to build a method: `build` (None for planners that learn nothing) and its policy."""
+
+    build: Optional[Callable[..., LatentModel]]
+    make_policy: Callable[..., Policy]
+
+    @property
+    def learned(self) -> bool:
+        return self.build is not None
+
+
+MODELS: Registry[ModelEntry] = Registry("model")
+
+
+def _learned_kwargs(cfg, domain: Domain, name: str) -> dict[str, Any]:
+    params = dict(cfg.model.params)
+    params.update(cfg.env.model_params.get(name, {}) or {})
+    return {"obs_shape": domain.obs_shape, "n_u": domain.action_dim, "n_z": cfg.env.n_z,
+            "net": cfg.env.net, "transition": cfg.env.transition,
+            "width_scale": cfg.profile.width_scale, **params}
+
+
+def _build_rce(cfg, domain: Domain) -> LatentModel:
+    kwargs = _learned_kwargs(cfg, domain, "rce")
+    # the perturbation of u_bar is configured as a fraction of the action half-range
+    half_range = float(np.max((domain.action_high - domain.action_low) / 2.0))
+    kwargs["u_perturb_std"] = float(kwargs.get("u_perturb_std", 0.0)) * half_range
+    return RCE(**kwargs)
+
+
+def _build_e2c(cfg, domain: Domain) -> LatentModel:
+    return E2C(**_learned_kwargs(cfg, domain, "e2c"))
+
+
+MODELS.add("rce", "learned")(ModelEntry(_build_rce, LatentMPCPolicy))
+MODELS.add("e2c", "learned")(ModelEntry(_build_e2c, LatentMPCPolicy))
+MODELS.add("oracle", "reference")(ModelEntry(None, OracleMPCPolicy))
+MODELS.add("random", "reference")(ModelEntry(None, RandomPolicy))
+
+
+def build_model(cfg, domain: Domain, device: torch.device) -> LatentModel | None:
+    entry = MODELS.get(cfg.model.name)
+    if not entry.learned:
+        return None
+    try:
+        model = entry.build(cfg, domain)
+    except TypeError as err:  # an unknown or missing keyword in model.params
+        raise ValueError(f"model.params for {cfg.model.name!r} do not fit its constructor: {err}") from None
+    return model.to(device)

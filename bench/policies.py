@@ -1,0 +1,141 @@
+"""Policies for the planning episodes: latent receding-horizon iLQR, the oracle, random.
+
+Every policy plans a batch of episodes at once: `reset` with the start and goal observations
+and true states, then `act(obs, s)` once per real step. Latent policies see only observations;
+the oracle sees the true state; the random policy sees nothing.
+"""
+from __future__ import annotations
+
+from typing import Protocol
+
+import numpy as np
+import torch
+
+from bench.domains.base import Domain
+from bench.planning.ilqr import QuadraticCost, RecedingHorizonPlanner
+from rce.latent import LatentModel
+
+
+class Policy(Protocol):
+    def reset(self, obs: np.ndarray, s: np.ndarray, goal_obs: np.ndarray, goal: np.ndarray) -> None: ...
+
+    def act(self, obs: np.ndarray, s: np.ndarray) -> np.ndarray: ...  # [B, du]
+
+
+class _Dynamics:
+    """The planner's view of a model: `step` and `linearize` callables, nothing else."""
+
+    def __init__(self, step, linearize):
+        self.step = step
+        self.linearize = linearize
+
+
+class _MPCPolicy:
+    """Receding-horizon iLQR (paper section 3.4) in some space: the latent or the true state."""
+
+    def __init__(self, domain: Domain, dynamics: _Dynamics, horizon: int, iters: int,
+                 generator: torch.Generator, dtype=torch.float32, device=torch.device("cpu")):
+        self.domain = domain
+        self.dtype, self.device = dtype, device
+        self.u_low = torch.as_tensor(domain.action_low, dtype=dtype, device=device)
+        self.u_high = torch.as_tensor(domain.action_high, dtype=dtype, device=device)
+        self.planner = RecedingHorizonPlanner(dynamics, horizon=horizon, u_low=self.u_low,
+                                              u_high=self.u_high, iters=iters, generator=generator)
+        self.trace: dict[str, list[np.ndarray]] = {"state": [], "plan": []}
+
+    def _t(self, a) -> torch.Tensor:
+        return torch.as_tensor(np.asarray(a), dtype=self.dtype, device=self.device)
+
+    def _start(self, x0: torch.Tensor, cost: QuadraticCost) -> None:
+        self.trace = {"state": [x0.cpu().numpy()], "plan": []}
+        self.planner.reset(x0, cost)
+
+    def _act(self, x: torch.Tensor) -> np.ndarray:
+        u = self.planner.act(x)
+        self.trace["state"].append(x.cpu().numpy())
+        if getattr(self.planner, "plan_x", None) is not None:
+            self.trace["plan"].append(self.planner.plan_x.cpu().numpy())
+        return u.cpu().numpy().astype(np.float64)
+
+
+class LatentMPCPolicy(_MPCPolicy):
+    """Plan in the model's latent space with its own local linearization (A, B, c).
+
+    Latent cost: sum (z - z_goal)^T Q_z (z - z_goal) + u^T R_z u with
+    Q_z = latent_q * I / |z_start - z_goal|^2 (invariant to the latent's arbitrary scale) and
+    R_z = latent_r * I / |u_max|^2 (invariant to the action units).
+    """
+
+    def __init__(self, domain: Domain, model: LatentModel, plan_cfg, horizon: int, iters: int,
+                 generator: torch.Generator, device: torch.device):
+        self.model = model
+        self.plan_cfg = plan_cfg
+        if plan_cfg.jacobian == "autodiff":
+            from bench.planning.ilqr import autodiff_linearization
+
+            linearize = autodiff_linearization(model.step)
+        else:
+            linearize = model.linearize
+        super().__init__(domain, _Dynamics(model.step, linearize), horizon, iters, generator,
+                         device=device)
+
+    @torch.no_grad()
+    def _encode(self, obs: np.ndarray) -> torch.Tensor:
+        return self.model.encode(self._t(obs))[0]
+
+    def reset(self, obs, s, goal_obs, goal) -> None:
+        z0, zg = self._encode(obs), self._encode(goal_obs)               # [B, n_z]
+        n_z, n_u = z0.shape[1], self.u_low.shape[0]
+        scale = ((z0 - zg) ** 2).sum(-1).clamp_min(1e-6)                  # [B]
+        eye_z = torch.eye(n_z, dtype=self.dtype, device=self.device)
+        Q = self.plan_cfg.latent_q * eye_z / scale[:, None, None]         # [B, n_z, n_z]
+        u_max2 = float((torch.maximum(self.u_low.abs(), self.u_high.abs()) ** 2).sum())
+        R = self.plan_cfg.latent_r / u_max2 * torch.eye(n_u, dtype=self.dtype, device=self.device)
+        self.goal_latent = zg
+        self._start(z0, QuadraticCost(Q=Q, R=R, goal=zg, Q_final=self.plan_cfg.final_weight * Q))
+
+    def act(self, obs, s) -> np.ndarray:
+        return self._act(self._encode(obs))
+
+
+class OracleMPCPolicy(_MPCPolicy):
+    """The same receding-horizon iLQR on the true noise-free dynamics, in the true state,
+    with the true planning cost Q, R: the reference every table's rows are compared with."""
+
+    def __init__(self, domain: Domain, model, plan_cfg, horizon: int, iters: int,
+                 generator: torch.Generator, device: torch.device):
+        dtype = torch.float64
+
+        def step(x, u):
+            return torch.as_tensor(domain.true_step(x.cpu().numpy(), u.cpu().numpy()), dtype=dtype)
+
+        def linearize(x, u):
+            A, B, c = domain.true_linearize(x.cpu().numpy(), u.cpu().numpy())
+            return tuple(torch.as_tensor(a, dtype=dtype) for a in (A, B, c))
+
+        self.plan_cfg = plan_cfg
+        super().__init__(domain, _Dynamics(step, linearize), horizon, iters, generator, dtype=dtype)
+
+    def reset(self, obs, s, goal_obs, goal) -> None:
+        Q, R = self._t(self.domain.cost_Q), self._t(self.domain.cost_R)
+        self._start(self._t(s), QuadraticCost(Q=Q, R=R, goal=self._t(goal),
+                                              Q_final=self.plan_cfg.final_weight * Q))
+
+    def act(self, obs, s) -> np.ndarray:
+        return self._act(self._t(s))
+
+
+class RandomPolicy:
+    """Uniform random actions in the box: the lower bound."""
+
+    def __init__(self, domain: Domain, model, plan_cfg, horizon: int, iters: int,
+                 generator: torch.Generator, device: torch.device):
+        self.domain = domain
+        self.rng = np.random.default_rng(int(torch.randint(0, 2**31 - 1, (1,), generator=generator)))
+        self.trace: dict[str, list[np.ndarray]] = {"state": [], "plan": []}
+
+    def reset(self, obs, s, goal_obs, goal) -> None:
+        self.n = len(s)
+
+    def act(self, obs, s) -> np.ndarray:
+        return self.domain.sample_actions(self.rng, self.n)

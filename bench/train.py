@@ -1,0 +1,81 @@
+"""The one trainer: it only calls `model.begin_epoch` and `model.loss(batch) -> (loss, terms)`."""
+from __future__ import annotations
+
+import csv
+import io
+import logging
+import math
+import time
+from dataclasses import dataclass, field
+
+import torch
+from tqdm.auto import tqdm
+
+from bench.data import Dataset
+from rce.latent import LatentModel
+
+log = logging.getLogger(__name__)
+
+
+class TrainingDiverged(RuntimeError):
+    """The loss became NaN or Inf; carries the epoch and the last finite loss terms."""
+
+    def __init__(self, epoch: int, last_terms: dict[str, float] | None, history: list | None = None):
+        self.epoch = epoch
+        self.last_terms = last_terms
+        self.history = history or []
+        super().__init__(f"loss is not finite at epoch {epoch}; last finite terms: {last_terms}")
+
+
+@dataclass
+class TrainResult:
+    history: list[dict[str, float]] = field(default_factory=list)  # one row per epoch
+    seconds: float = 0.0
+
+
+def train(model: LatentModel, data: Dataset, *, epochs: int, batch_size: int, lr: float,
+          weight_decay: float, device: torch.device, generator: torch.Generator,
+          progress: bool = True) -> TrainResult:
+    """Adam on the mean loss over shuffled mini-batches; returns per-epoch mean loss terms."""
+    opt = torch.optim.Adam(model.parameters(), lr=lr, weight_decay=weight_decay)
+    n = len(data)
+    result = TrainResult()
+    start = time.perf_counter()
+    model.train()
+    bar = tqdm(range(epochs), desc="train", unit="epoch", disable=not progress, leave=False)
+    for epoch in bar:
+        model.begin_epoch(epoch, epochs)
+        order = torch.randperm(n, generator=generator)
+        sums: dict[str, torch.Tensor] = {}
+        n_batches = 0
+        for lo in range(0, n, batch_size):
+            batch = data.batch(order[lo : lo + batch_size], device)
+            loss, terms = model.loss(batch)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            for k, v in {"loss": loss, **terms}.items():
+                sums[k] = sums.get(k, 0.0) + v.detach()
+            n_batches += 1
+        row = {k: float(v) / n_batches for k, v in sums.items()}  # one host sync per epoch
+        if not all(math.isfinite(v) for v in row.values()):
+            raise TrainingDiverged(epoch, result.history[-1] if result.history else None,
+                                   result.history)
+        row = {"epoch": epoch, **row, "seconds": time.perf_counter() - start}
+        result.history.append(row)
+        bar.set_postfix(loss=f"{row['loss']:.2f}")
+        if not progress and (epoch + 1) % max(1, epochs // 10) == 0:
+            log.info("epoch %d/%d loss %.3f", epoch + 1, epochs, row["loss"])
+    result.seconds = time.perf_counter() - start
+    model.eval()
+    return result
+
+
+def history_csv(history: list[dict[str, float]]) -> str:
+    if not history:
+        return "epoch,loss\n"
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=list(history[0]))
+    writer.writeheader()
+    writer.writerows(history)
+    return buf.getvalue()

@@ -1,0 +1,26 @@
+# rce-bench: one run = (model, env, noise, seed) on a profile. See README.md.
+defaults:
+  - schema
+  - model: rce
+  - env: planar
+  - profile: quick
+  - _self_
+  - override hydra/job_logging: none
+  - override hydra/hydra_logging: none
+
+noise: 0.0          # process-noise level (the paper's Sigma column): a float >= 0
+seed: 0
+device: cpu         # cpu | cuda | auto
+threads: 0          # torch threads per run; 0: all cores
+results_dir: results
+progress: true
+
+hydra:
+  output_subdir: null          # the run directory holds the resolved config; no .hydra/ copies
+  run:
+    dir: .
+  sweep:
+    dir: ${results_dir}/sweeps
+    subdir: ${hydra.job.num}
+  job:
+    chdir: false

@@ -1,0 +1,22 @@
+# Planar system (SPEC section 2; the paper's appendix B.1): a point agent among six obstacles.
+name: planar
+n_z: 2                 # the appendix's latent size
+n_train: 5000          # the appendix's training-set size
+n_test: 1000           # held-out split (same generator, another seed)
+T: 40                  # the appendix's planning horizon
+mpc_horizon: 20        # iLQR look-ahead per real step; 20 steps of 3 px cross the arena's 34 px
+net:
+  kind: mlp
+  encoder_hidden: [300, 300]   # 1600-300-300-4
+  decoder_hidden: [300, 300]   # 2-300-300-1600
+transition: {l1: 100, l2: 5, l3: 100, l5: 20, l6: 20}   # l4 = 4, l7 = 10 derived
+physics:
+  action_limit: 3.0        # |u_i| <= 3 px per step (E2C's planar system)
+  agent_size: 2.0          # side of the agent's square, px
+  obstacle_radius: 2.5     # px
+  goal_radius: 2.0         # success: within 2 px of the goal (and staying)
+  start_box: [[2.0, 6.0], [2.0, 6.0]]      # (row range, col range) near the top-left corner
+  goal_box: [[34.0, 38.0], [34.0, 38.0]]   # near the bottom-right corner
+  cost_q: 0.01             # planning loss Q = cost_q * I on the state in px (i.e. (10 px)^2 units)
+  cost_r: 0.01             # R = cost_r * I on the action in px
+model_params: {}

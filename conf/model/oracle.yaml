@@ -1,0 +1,3 @@
+# The same iLQR on the true dynamics in the true state: the upper bound of every table.
+name: oracle
+params: {}

@@ -1,0 +1,3 @@
+# Uniform random actions: the lower bound of every table.
+name: random
+params: {}
