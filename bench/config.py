@@ -90,6 +90,7 @@ class Config:
     threads: int = 0                       # torch threads; 0: all cores
     results_dir: str = "results"
     progress: bool = True                  # progress bars on a terminal
+    overwrite: bool = False                # redo a run whose metrics.json says status ok
 
 
 def register_configs() -> None:

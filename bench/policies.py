@@ -48,13 +48,12 @@ class _MPCPolicy:
 
     def _start(self, x0: torch.Tensor, cost: QuadraticCost) -> None:
         self.trace = {"state": [x0.cpu().numpy()], "plan": []}
-        self.planner.reset(x0, cost)
+        self.planner.reset(x0, cost.goal, Q=cost.Q, R=cost.R, Q_final=cost.Q_final)
 
     def _act(self, x: torch.Tensor) -> np.ndarray:
         u = self.planner.act(x)
-        self.trace["state"].append(x.cpu().numpy())
-        if getattr(self.planner, "plan_x", None) is not None:
-            self.trace["plan"].append(self.planner.plan_x.cpu().numpy())
+        self.trace["state"].append(x.cpu().numpy())  # the (re-)encoded state planned from
+        self.trace["plan"].append(self.planner.planned_states.cpu().numpy())
         return u.cpu().numpy().astype(np.float64)
 
 

@@ -83,7 +83,7 @@ def preflight(cfg) -> Path:
 def execute(cfg) -> dict:
     """Do one run and return its metrics (also written to <run dir>/metrics.json)."""
     final = preflight(cfg)
-    if (final / "metrics.json").exists() and not cfg.get("overwrite", False):
+    if (final / "metrics.json").exists() and not cfg.overwrite:
         metrics = json.loads((final / "metrics.json").read_text())
         if metrics.get("status") == "ok":
             log.info("already done: %s (overwrite=true to redo)", final)
@@ -148,7 +148,7 @@ def _plan(cfg, domain, entry, model, sizes, generator, device) -> dict:
     policy = entry.make_policy(domain, model, cfg.plan, sizes.mpc_horizon, cfg.profile.ilqr_iters,
                                generator, device)
     t0 = time.perf_counter()
-    with tqdm(total=sizes.T, desc="plan", unit="step", disable=not cfg.progress, leave=False) as bar:
+    with tqdm(total=sizes.T, desc="plan", unit="step", disable=None if cfg.progress else True, leave=False) as bar:
         ep = run_episodes(domain, policy, start, goal, sizes.T, rng, progress=bar)
     return {"plan_loss": float(ep.plan_loss.mean()), "success": float(ep.success.mean()),
             "plan_seconds": time.perf_counter() - t0,

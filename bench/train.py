@@ -42,7 +42,7 @@ def train(model: LatentModel, data: Dataset, *, epochs: int, batch_size: int, lr
     result = TrainResult()
     start = time.perf_counter()
     model.train()
-    bar = tqdm(range(epochs), desc="train", unit="epoch", disable=not progress, leave=False)
+    bar = tqdm(range(epochs), desc="train", unit="epoch", disable=None if progress else True, leave=False)
     for epoch in bar:
         model.begin_epoch(epoch, epochs)
         order = torch.randperm(n, generator=generator)
@@ -64,7 +64,7 @@ def train(model: LatentModel, data: Dataset, *, epochs: int, batch_size: int, lr
         row = {"epoch": epoch, **row, "seconds": time.perf_counter() - start}
         result.history.append(row)
         bar.set_postfix(loss=f"{row['loss']:.2f}")
-        if not progress and (epoch + 1) % max(1, epochs // 10) == 0:
+        if bar.disable and (epoch + 1) % max(1, epochs // 10) == 0:
             log.info("epoch %d/%d loss %.3f", epoch + 1, epochs, row["loss"])
     result.seconds = time.perf_counter() - start
     model.eval()

@@ -14,6 +14,7 @@ device: cpu         # cpu | cuda | auto
 threads: 0          # torch threads per run; 0: all cores
 results_dir: results
 progress: true
+overwrite: false    # true: redo a run that is already done
 
 hydra:
   output_subdir: null          # the run directory holds the resolved config; no .hydra/ copies

@@ -1,0 +1,451 @@
+"""The planar system (after E2C's): a point agent navigating a 40x40-pixel arena with six obstacles.
+
+State s = (row, col) of the agent centre in pixel units; the transition is
+    s' = s + clip(u) + n,   n ~ N(0, (noise * 1 px)^2 I),
+and a move whose result overlaps an obstacle or leaves the arena is rejected (s' = s).
+MuJoCo does both the geometry (collision test) and the rendering; the same MJCF and the same
+validity test serve the vectorised harness methods and the dm_env returned by `make_env`.
+"""
+from __future__ import annotations
+
+import collections
+from typing import Any
+
+import mujoco
+import numpy as np
+from dm_control.rl import control  # imports only dm_env and numpy (no GL backend choice)
+from dm_env import specs
+
+from bench.domains.base import DOMAINS, Domain, Linearization
+
+ARENA_SIZE = 40        # arena side in pixels; the image is exactly the arena, 1 px = 1 length unit
+WALL_THICKNESS = 10.0  # wall boxes reach this far outside the arena; beyond them: invalid by test
+
+# Obstacle centres (row, col), pixel units, as in E2C's planar system.
+OBSTACLE_CENTRES = ((20.5, 5.5), (20.5, 13.5), (20.5, 27.5), (20.5, 35.5), (10.5, 20.5), (30.5, 20.5))
+
+DEFAULT_PARAMS: dict[str, Any] = {
+    "obstacle_radius": 2.5,               # px
+    "obstacle_centres": [list(c) for c in OBSTACLE_CENTRES],
+    "agent_size": 2.0,                    # side of the agent square, px
+    "action_limit": 3.0,                  # u in [-limit, limit]^2 px per step
+    "start_box": [[2.0, 6.0], [2.0, 6.0]],     # [[row_lo, row_hi], [col_lo, col_hi]]
+    "goal_box": [[34.0, 38.0], [34.0, 38.0]],
+    "goal_radius": 2.0,                   # px, Euclidean
+    "cost_q": 0.01,                       # Q = cost_q I: cost 1 per (10 px)^2 of goal distance
+    "cost_r": 0.01,                       # R = cost_r I
+    "episode_steps": 40,                  # dm_env time limit, control steps
+}
+
+# Geom groups: visibility switches for rendering layers (walls are never drawn).
+_AGENT_GROUP, _OBSTACLE_GROUP, _WALL_GROUP = 0, 1, 2
+
+
+def planar_params(params: dict) -> dict:
+    """`params` completed with DEFAULT_PARAMS; unknown keys are an error (catches config typos)."""
+    unknown = set(params) - set(DEFAULT_PARAMS)
+    if unknown:
+        raise ValueError(
+            f"unknown planar params {sorted(unknown)}; valid: {', '.join(sorted(DEFAULT_PARAMS))}"
+        )
+    return {**DEFAULT_PARAMS, **params}
+
+
+def planar_mjcf(params: dict) -> str:
+    """The MJCF of the planar arena, in pixel units.
+
+    World frame: x = col, y = -row, z up; the arena is [0, 40] x [-40, 0]. The agent body sits
+    at the origin with two slide joints, "row" along -y and "col" along +x, so qpos = (row, col)
+    = the state exactly. The camera looks down -z with image right = +x (col) and image up = +y
+    (i.e. image down = +row), orthographic with a 40-unit view height, centred on the arena, so
+    rendered pixel (i, j) is the square [i, i+1) x [j, j+1) of (row, col).
+
+    Only the agent geom collides (contype/conaffinity 1 on the agent, obstacles and walls; the
+    static obstacles and walls are all world geoms, which MuJoCo never tests against each other).
+    Rendering is flat: headlight ambient 1 / diffuse 0 / specular 0, no shadows (shadowsize 0),
+    no multisampling, no skybox or reflective material; background is GL's black clear colour.
+    """
+    p = planar_params(params)
+    half = ARENA_SIZE / 2
+    r_obs = float(p["obstacle_radius"])
+    a_half = float(p["agent_size"]) / 2
+    w = WALL_THICKNESS
+    z = 1.0  # all collision geoms overlap in z: the test is effectively 2-D
+
+    obstacles = "\n".join(
+        f'    <geom name="obstacle{k}" type="cylinder" size="{r_obs} {z}" '
+        f'pos="{col} {-row} {z}" rgba="1 1 1 1" contype="1" conaffinity="1" '
+        f'group="{_OBSTACLE_GROUP}"/>'
+        for k, (row, col) in enumerate(p["obstacle_centres"])
+    )
+    # (name, centre x, centre y, half size x, half size y): four boxes just outside the border
+    walls = [
+        ("wall_left", -w / 2, -half, w / 2, half + w),
+        ("wall_right", ARENA_SIZE + w / 2, -half, w / 2, half + w),
+        ("wall_top", half, w / 2, half + w, w / 2),
+        ("wall_bottom", half, -ARENA_SIZE - w / 2, half + w, w / 2),
+    ]
+    wall_xml = "\n".join(
+        f'    <geom name="{name}" type="box" size="{hx} {hy} {z}" pos="{x} {y} {z}" '
+        f'rgba="0 0 0 1" contype="1" conaffinity="1" group="{_WALL_GROUP}"/>'
+        for name, x, y, hx, hy in walls
+    )
+    return f"""<mujoco model="planar">
+  <!-- timestep 1: one physics step per control step; no gravity and no actuators, so
+       mj_step leaves a zero-velocity agent exactly where the task puts it -->
+  <option timestep="1" gravity="0 0 0"/>
+  <visual>
+    <global offwidth="{ARENA_SIZE}" offheight="{ARENA_SIZE}"/>
+    <!-- coarse tessellation: the 40x40 images are pixel-identical to the defaults' (28 slices,
+         16 stacks, 4 quads) and render ~2x faster on llvmpipe; numstacks 1 drops cylinder caps -->
+    <quality shadowsize="0" offsamples="0" numslices="24" numstacks="2" numquads="1"/>
+    <headlight ambient="1 1 1" diffuse="0 0 0" specular="0 0 0" active="1"/>
+  </visual>
+  <default>
+    <geom contype="0" conaffinity="0"/>
+  </default>
+  <worldbody>
+    <camera name="top" mode="fixed" projection="orthographic" fovy="{ARENA_SIZE}"
+            pos="{half} {-half} 10" xyaxes="1 0 0 0 1 0"/>
+{obstacles}
+{wall_xml}
+    <body name="agent" pos="0 0 {z}">
+      <joint name="row" type="slide" axis="0 -1 0"/>
+      <joint name="col" type="slide" axis="1 0 0"/>
+      <geom name="agent" type="box" size="{a_half} {a_half} {z / 2}" mass="1"
+            rgba="1 1 1 1" contype="1" conaffinity="1" group="{_AGENT_GROUP}"/>
+    </body>
+  </worldbody>
+</mujoco>
+"""
+
+
+class PlanarGeometry:
+    """Collision test and renderer over one compiled planar MjModel (shared by both code paths).
+
+    Holds its own scratch MjData, so testing or rendering a state never disturbs a caller's data.
+    The mujoco.Renderer is created lazily on first render and deliberately never closed (closing
+    renderers and dm_control's physics.render in one process breaks EGL).
+    """
+
+    def __init__(self, model: mujoco.MjModel):
+        self.model = model
+        self.data = mujoco.MjData(model)
+        mujoco.mj_forward(model, self.data)  # computes the (static) camera pose once
+        self.agent_geom = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "agent")
+        blockers = [
+            g for g in range(model.ngeom)
+            if g != self.agent_geom and model.geom_contype[g] | model.geom_conaffinity[g]
+        ]
+        self._is_blocker = np.zeros(model.ngeom, dtype=bool)
+        self._is_blocker[blockers] = True
+        self.camera = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, "top")
+        # positions farther out than the walls' outer faces touch nothing: invalid by definition
+        self._outer_lo = -WALL_THICKNESS
+        self._outer_hi = ARENA_SIZE + WALL_THICKNESS
+        self._renderer: mujoco.Renderer | None = None
+        self._scene_options = {  # (show_agent, show_obstacles) -> which geom groups are drawn
+            (agent, obstacles): self._scene_option(agent, obstacles)
+            for agent in (False, True) for obstacles in (False, True)
+        }
+
+    def __getstate__(self) -> dict:  # the GL renderer cannot be pickled; rebuild it lazily
+        return {"model": self.model}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__init__(state["model"])
+
+    # --- collision test ----------------------------------------------------------------------
+    def _collides(self) -> bool:
+        """Does the agent geom, at self.data's qpos, touch an obstacle or wall geom?"""
+        mujoco.mj_kinematics(self.model, self.data)
+        mujoco.mj_collision(self.model, self.data)
+        if self.data.ncon == 0:
+            return False
+        pairs = self.data.contact.geom[: self.data.ncon]  # [ncon, 2] geom ids
+        agent_in = (pairs == self.agent_geom).any(axis=1)
+        other = np.where(pairs[:, 0] == self.agent_geom, pairs[:, 1], pairs[:, 0])
+        return bool((agent_in & self._is_blocker[other]).any())
+
+    def valid(self, s: np.ndarray) -> np.ndarray:
+        """Boolean [n]: is the agent square at each state s [n, 2] free of obstacles and walls.
+
+        A contact (MuJoCo penetration, margin 0) means invalid; exact touching is a measure-zero
+        set whose verdict is whatever MuJoCo's narrow phase reports (in practice: invalid).
+        """
+        s = np.asarray(s, dtype=np.float64).reshape(-1, 2)  # [n, 2]
+        inside_outer = np.all((s > self._outer_lo) & (s < self._outer_hi), axis=1)  # [n]
+        ok = np.zeros(len(s), dtype=bool)
+        for k in np.flatnonzero(inside_outer):
+            self.data.qpos[:] = s[k]
+            ok[k] = not self._collides()
+        return ok
+
+    # --- rendering ---------------------------------------------------------------------------
+    @staticmethod
+    def _scene_option(show_agent: bool, show_obstacles: bool) -> mujoco.MjvOption:
+        option = mujoco.MjvOption()
+        option.geomgroup[:] = 0
+        option.geomgroup[_AGENT_GROUP] = int(show_agent)
+        option.geomgroup[_OBSTACLE_GROUP] = int(show_obstacles)
+        return option
+
+    def render_data(self, data: mujoco.MjData, *, show_agent: bool = True,
+                    show_obstacles: bool = True) -> np.ndarray:
+        """Greyscale image [H, W] float32 in [0, 1] (mean of RGB / 255) of an MjData of this model.
+
+        `data` must have its kinematics computed (mj_kinematics or mj_forward) and its camera
+        pose set (mj_forward or mj_camlight, once: the camera is static).
+        """
+        if self._renderer is None:
+            self._renderer = mujoco.Renderer(self.model, ARENA_SIZE, ARENA_SIZE)
+        self._renderer.update_scene(
+            data, camera=self.camera, scene_option=self._scene_options[bool(show_agent), bool(show_obstacles)]
+        )
+        rgb = self._renderer.render()  # [H, W, 3] uint8, already flipped: index 0 = top row
+        return rgb.mean(axis=-1, dtype=np.float32) / np.float32(255.0)
+
+    def render(self, s: np.ndarray, *, show_agent: bool = True,
+               show_obstacles: bool = True) -> np.ndarray:
+        """Images [n, H, W] float32 in [0, 1] of states s [n, 2]."""
+        s = np.asarray(s, dtype=np.float64).reshape(-1, 2)  # [n, 2]
+        images = np.empty((len(s), ARENA_SIZE, ARENA_SIZE), dtype=np.float32)  # [n, H, W]
+        for k in range(len(s)):
+            self.data.qpos[:] = s[k]
+            mujoco.mj_kinematics(self.model, self.data)
+            images[k] = self.render_data(
+                self.data, show_agent=show_agent, show_obstacles=show_obstacles
+            )
+        return images
+
+
+def _sample_valid(geometry: PlanarGeometry, rng, n: int, box: np.ndarray) -> np.ndarray:
+    """n states [n, 2] uniform over the valid positions inside box [[r_lo, r_hi], [c_lo, c_hi]].
+
+    Rejection sampling: draw uniformly from the box, keep the valid draws, repeat; the result is
+    uniform over (box ∩ free space). `rng` needs only `.uniform` (np.random.Generator, or the
+    np.random.RandomState of a dm_control task).
+    """
+    box = np.asarray(box, dtype=np.float64)  # [2, 2]
+    out = np.empty((0, 2))
+    for _ in range(1000):
+        if len(out) >= n:
+            return out[:n]
+        batch = max(2 * (n - len(out)), 16)
+        draws = rng.uniform(box[:, 0], box[:, 1], size=(batch, 2))  # [batch, 2]
+        out = np.concatenate([out, draws[geometry.valid(draws)]])
+    if len(out) >= n:
+        return out[:n]
+    raise RuntimeError(f"box {box.tolist()} has (almost) no valid positions")
+
+
+def _move(geometry: PlanarGeometry, s: np.ndarray, u: np.ndarray, unit_noise: np.ndarray | None,
+          noise: float, action_limit: float) -> tuple[np.ndarray, np.ndarray]:
+    """s' = s + clip(u) + noise * unit_noise, or s where that position is invalid.
+
+    s, u, unit_noise: [n, 2] (unit_noise standard normal draws, None = noise-free).
+    Returns (s' [n, 2], the clipped action [n, 2]).
+    """
+    u = np.clip(u, -action_limit, action_limit)  # [n, 2]
+    proposed = s + u  # [n, 2]
+    if unit_noise is not None:
+        proposed = proposed + noise * unit_noise  # noise unit: 1 px per coordinate
+    ok = geometry.valid(proposed)  # [n]
+    return np.where(ok[:, None], proposed, s), u
+
+
+@DOMAINS.add("planar", "table1")
+class Planar(Domain):
+    """E2C's planar navigation system, rendered and collision-tested by MuJoCo.
+
+    Dynamics: s' = s + clip(u, -3, 3) + n, n ~ N(0, (noise * 1 px)^2 I_2); if the agent square at
+    the proposed s' overlaps an obstacle (circle of radius 2.5 px) or leaves the 40x40 arena,
+    the move is rejected and s' = s (noise included: a rejected move does not move at all).
+
+    Planning loss (Eq. 9) on the true state: J = sum_t (s_t - g)^T Q (s_t - g) + u_t^T R u_t with
+    Q = cost_q I, R = cost_r I (defaults 0.01 each: one unit of cost per (10 px)^2 of distance to
+    the goal, and per (10 px/step)^2 of action). The paper does not state its Q and R, so our
+    absolute planning-loss values are NOT comparable to its table; only the ranking of methods is.
+    """
+
+    name = "planar"
+    state_dim = 2
+    action_dim = 2
+    n_frames = 1
+    image_size = ARENA_SIZE
+
+    def __init__(self, params: dict, noise: float):
+        super().__init__(planar_params(params), noise)
+        self.xml = planar_mjcf(self.params)
+        self.geometry = PlanarGeometry(mujoco.MjModel.from_xml_string(self.xml))
+        self.action_limit = float(self.params["action_limit"])
+
+    # --- shapes and bounds -------------------------------------------------------------
+    @property
+    def action_low(self) -> np.ndarray:
+        return np.full(2, -self.action_limit)
+
+    @property
+    def action_high(self) -> np.ndarray:
+        return np.full(2, self.action_limit)
+
+    @property
+    def noise_unit(self) -> np.ndarray:
+        return np.ones(2)  # 1 px per coordinate, exactly as the paper
+
+    # --- dynamics, sampling, rendering ---------------------------------------------------
+    def valid(self, s: np.ndarray) -> np.ndarray:
+        """Boolean [n]: the agent square at s [n, 2] overlaps no obstacle and stays in the arena."""
+        return self.geometry.valid(s)
+
+    def sample_states(self, rng: np.random.Generator, n: int) -> np.ndarray:
+        """n states [n, 2] uniform over every free position of the arena (rejection sampling)."""
+        return _sample_valid(self.geometry, rng, n, np.array([[0.0, ARENA_SIZE]] * 2))
+
+    def step(self, s: np.ndarray, u: np.ndarray, rng: np.random.Generator | None) -> np.ndarray:
+        """s' [n, 2] from s [n, 2], u [n, 2]; rng=None is the noise-free (true_step) dynamics.
+
+        Standard-normal draws are taken from rng whenever it is given (also at noise 0), so the
+        random stream of a run does not depend on the noise level.
+        """
+        s = np.asarray(s, dtype=np.float64).reshape(-1, 2)  # [n, 2]
+        u = np.asarray(u, dtype=np.float64).reshape(-1, 2)  # [n, 2]
+        unit_noise = None if rng is None else rng.standard_normal(size=s.shape)  # [n, 2]
+        s_next, _ = _move(self.geometry, s, u, unit_noise, self.noise, self.action_limit)
+        return s_next
+
+    def render(self, s: np.ndarray, *, show_agent: bool = True,
+               show_obstacles: bool = True) -> np.ndarray:
+        """Images [n, 40, 40] float32 in [0, 1]; image[k, i, j] is pixel row i, col j of state k.
+
+        show_agent / show_obstacles select layers (for tests and figures); the observation is
+        both layers.
+        """
+        return self.geometry.render(s, show_agent=show_agent, show_obstacles=show_obstacles)
+
+    # --- the planning task ----------------------------------------------------------------
+    def start_goal(self, rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """(start [n, 2], goal [n, 2]): valid states uniform in start_box (near the top-left
+        corner) and goal_box (near the bottom-right corner)."""
+        start = _sample_valid(self.geometry, rng, n, np.asarray(self.params["start_box"]))
+        goal = _sample_valid(self.geometry, rng, n, np.asarray(self.params["goal_box"]))
+        return start, goal
+
+    def in_goal(self, s: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        """Boolean [n]: ||s - goal||_2 <= goal_radius (2 px)."""
+        dist = np.linalg.norm(np.asarray(s) - np.asarray(goal), axis=-1)  # [n]
+        return dist <= float(self.params["goal_radius"])
+
+    @property
+    def cost_Q(self) -> np.ndarray:
+        return float(self.params["cost_q"]) * np.eye(2)  # [2, 2]
+
+    @property
+    def cost_R(self) -> np.ndarray:
+        return float(self.params["cost_r"]) * np.eye(2)  # [2, 2]
+
+    def cost(self, s: np.ndarray, u: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        """Per-step planning loss [n]: (s - g)^T Q (s - g) + u^T R u, s, u, goal [n, 2]."""
+        e = np.asarray(s) - np.asarray(goal)  # [n, 2]
+        u = np.asarray(u)
+        return (np.einsum("ni,ij,nj->n", e, self.cost_Q, e)
+                + np.einsum("ni,ij,nj->n", u, self.cost_R, u))
+
+    def true_linearize(self, s: np.ndarray, u: np.ndarray) -> Linearization:
+        """(A [n, 2, 2], B [n, 2, 2], c [n, 2]) = (I, I, 0): the free-space dynamics s' = s + u.
+
+        Obstacle rejection is not differentiable (its Jacobian is 0 or undefined), so the oracle
+        plans with the free-space model and meets the obstacles only on the real system.
+        """
+        n = np.asarray(s).reshape(-1, 2).shape[0]
+        eye = np.broadcast_to(np.eye(2), (n, 2, 2)).copy()
+        return eye, eye.copy(), np.zeros((n, 2))
+
+    def make_env(self, seed: int | None = None):
+        """This domain as a dm_env: dm_control control.Environment over a Physics of the same MJCF.
+
+        One control step is one physics step (timestep 1); the episode ends after episode_steps.
+        """
+        from dm_control import mujoco as dm_mujoco  # lazy: importing it picks a GL backend
+
+        physics = dm_mujoco.Physics.from_xml_string(self.xml)
+        task = PlanarTask(self, random=seed)
+        steps = int(self.params["episode_steps"])
+        return control.Environment(
+            physics, task, time_limit=steps * physics.timestep(), n_sub_steps=1
+        )
+
+
+class PlanarTask(control.Task):
+    """dm_control Task: go from a start near the top-left to a goal near the bottom-right corner.
+
+    before_step applies the planar move (clip, noise from `self.random`, rejection) by writing
+    qpos directly; the physics step that follows cannot move the agent (no gravity, no actuators,
+    zero velocity), and after_step re-imposes the target to make that exact. Reward is the
+    negative planning loss of the step: -((s' - g)^T Q (s' - g) + u^T R u).
+    """
+
+    def __init__(self, domain: Planar, random=None):
+        # `random`: a seed, None, a np.random.RandomState (dm_control's convention) or a
+        # np.random.Generator; only .uniform and .standard_normal are used.
+        if not isinstance(random, (np.random.RandomState, np.random.Generator)):
+            random = np.random.RandomState(random)
+        self._random = random
+        self._domain = domain
+        self._geometry: PlanarGeometry | None = None
+        self._target = np.zeros(2)
+        self._last_action = np.zeros(2)
+        self.goal = np.zeros(2)
+
+    @property
+    def random(self):
+        return self._random
+
+    def _geometry_of(self, physics) -> PlanarGeometry:
+        if self._geometry is None or self._geometry.model is not physics.model.ptr:
+            self._geometry = PlanarGeometry(physics.model.ptr)
+        return self._geometry
+
+    def _place(self, physics, s: np.ndarray) -> None:
+        physics.data.qpos[:] = s
+        physics.data.qvel[:] = 0.0
+
+    def initialize_episode(self, physics) -> None:
+        start, goal = self._domain.start_goal(self.random, 1)
+        self._target, self.goal = start[0], goal[0]
+        self._last_action = np.zeros(2)
+        self._place(physics, self._target)
+
+    def before_step(self, action, physics) -> None:
+        geometry = self._geometry_of(physics)
+        s = physics.data.qpos.copy().reshape(1, 2)  # [1, 2]
+        u = np.asarray(action, dtype=np.float64).reshape(1, 2)  # [1, 2]
+        unit_noise = self.random.standard_normal(size=(1, 2))  # [1, 2]
+        s_next, u_applied = _move(
+            geometry, s, u, unit_noise, self._domain.noise, self._domain.action_limit
+        )
+        self._target, self._last_action = s_next[0], u_applied[0]
+        self._place(physics, self._target)
+
+    def after_step(self, physics) -> None:
+        self._place(physics, self._target)
+        physics.forward()
+
+    def action_spec(self, physics):
+        limit = self._domain.action_limit
+        return specs.BoundedArray((2,), np.float64, -limit, limit, name="u")
+
+    def observation_spec(self, physics):
+        size = self._domain.image_size
+        return collections.OrderedDict(
+            pixels=specs.BoundedArray((size, size), np.float32, 0.0, 1.0, name="pixels"),
+            position=specs.Array((2,), np.float64, name="position"),
+        )
+
+    def get_observation(self, physics) -> collections.OrderedDict:
+        pixels = self._geometry_of(physics).render_data(physics.data.ptr)  # [40, 40]
+        return collections.OrderedDict(pixels=pixels, position=physics.data.qpos.copy())
+
+    def get_reward(self, physics) -> float:
+        s = physics.data.qpos.copy()[None]  # [1, 2]
+        return -float(self._domain.cost(s, self._last_action[None], self.goal[None])[0])

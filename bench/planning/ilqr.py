@@ -1,0 +1,525 @@
+"""Batched, box-constrained iLQR and the receding-horizon planner built on it (SPEC section 4,
+paper section 3.4). The planner sees only `step` / `linearize` callables, never a model class.
+
+Conventions: tensors are time-first, `# [H, B, n]`; B is the number of episodes planned at once.
+Everything runs in the dtype and on the device of the start state `x0` (float32 by default).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Callable, Optional, Protocol, Sequence, Union
+
+import torch
+from torch import Tensor
+
+StepFn = Callable[[Tensor, Tensor], Tensor]                              # (x, u) -> x_next
+LinearizeFn = Callable[[Tensor, Tensor], tuple[Tensor, Tensor, Tensor]]  # -> A, B, c
+BoundLike = Union[Tensor, Sequence[float], float]
+
+DEFAULT_ALPHAS = (1.0, 0.5, 0.25, 0.1, 0.03)
+
+
+# --------------------------------------------------------------------------------------------
+# Dynamics and cost
+# --------------------------------------------------------------------------------------------
+class Dynamics(Protocol):
+    """What iLQR needs from a model: a transition and a local linear model of it.
+
+    `step(x [N, n], u [N, m]) -> x_next [N, n]`;
+    `linearize(x [N, n], u [N, m]) -> (A [N, n, n], B [N, n, m], c [N, n])` with
+    x_next ~= A x + B u + c near (x, u).
+    """
+
+    def step(self, x: Tensor, u: Tensor) -> Tensor: ...
+
+    def linearize(self, x: Tensor, u: Tensor) -> tuple[Tensor, Tensor, Tensor]: ...
+
+
+@dataclass(frozen=True)
+class CallableDynamics:
+    """A `Dynamics` made of two plain callables."""
+
+    step: StepFn
+    linearize: LinearizeFn
+
+
+def as_dynamics(dynamics: Union[Dynamics, tuple[StepFn, LinearizeFn]]) -> Dynamics:
+    """Accept a `Dynamics`-like object or a `(step, linearize)` pair."""
+    if isinstance(dynamics, tuple):
+        if len(dynamics) != 2:
+            raise ValueError("dynamics as a tuple must be (step, linearize)")
+        return CallableDynamics(*dynamics)
+    if not (callable(getattr(dynamics, "step", None))
+            and callable(getattr(dynamics, "linearize", None))):
+        raise TypeError("dynamics must have callable .step(x, u) and .linearize(x, u), "
+                        "or be a (step, linearize) tuple")
+    return dynamics
+
+
+def _quad_form(v: Tensor, M: Tensor) -> Tensor:
+    """v^T M v over the last axis; M [..., k, k] broadcasts against v [..., k]."""
+    return ((v.unsqueeze(-2) @ M).squeeze(-2) * v).sum(-1)
+
+
+def _sym(M: Tensor) -> Tensor:
+    return 0.5 * (M + M.transpose(-1, -2))
+
+
+@dataclass
+class QuadraticCost:
+    """Quadratic tracking cost with a per-episode goal (SPEC section 4, paper eq. for iLQR cost):
+
+        J(x, u) = sum_{t=0}^{H-1} [ (x_t - g)^T Q (x_t - g) + u_t^T R u_t ]
+                  + (x_H - g)^T Q_f (x_H - g),
+
+    Q_f = Q when `Q_final` is None. No factor 1/2. Q, Q_f are [n, n] or per-episode [B, n, n];
+    R is [m, m] or [B, m, m]; goal is [B, n]. Q, Q_f should be PSD and R PD (iLQR uses the
+    Gauss-Newton expansion, so then every Q_uu is PD).
+    """
+
+    Q: Tensor           # [n, n] or [B, n, n]
+    R: Tensor           # [m, m] or [B, m, m]
+    goal: Tensor        # [B, n]
+    Q_final: Optional[Tensor] = None  # [n, n] or [B, n, n]
+
+    def __post_init__(self) -> None:
+        n = self.goal.shape[-1]
+        for name in ("Q", "Q_final"):
+            M = getattr(self, name)
+            if M is not None and (M.dim() not in (2, 3) or M.shape[-2:] != (n, n)):
+                raise ValueError(f"{name} must be [n, n] or [B, n, n] with n={n}, "
+                                 f"got {tuple(M.shape)}")
+        if self.R.dim() not in (2, 3) or self.R.shape[-1] != self.R.shape[-2]:
+            raise ValueError(f"R must be [m, m] or [B, m, m], got {tuple(self.R.shape)}")
+
+    @property
+    def terminal_weight(self) -> Tensor:
+        return self.Q if self.Q_final is None else self.Q_final
+
+    def to(self, dtype: torch.dtype, device: torch.device) -> "QuadraticCost":
+        cast = lambda M: None if M is None else M.to(dtype=dtype, device=device)  # noqa: E731
+        return QuadraticCost(cast(self.Q), cast(self.R), cast(self.goal), cast(self.Q_final))
+
+    def trajectory_cost(self, x: Tensor, u: Tensor) -> Tensor:
+        """Per-episode cost J [..., B] of x [H+1, ..., B, n], u [H, ..., B, m].
+
+        Extra axes between time and batch (e.g. line-search candidates) broadcast.
+        """
+        dx = x - self.goal                                                # [H+1, ..., B, n]
+        stage = _quad_form(dx[:-1], self.Q).sum(0) + _quad_form(u, self.R).sum(0)
+        return stage + _quad_form(dx[-1], self.terminal_weight)          # [..., B]
+
+    def derivatives(self, x: Tensor, u: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:
+        """Gradients and Hessians of the stage/terminal terms along a trajectory.
+
+        Returns l_x [H+1, B, n] (the last one is the terminal gradient), l_u [H, B, m],
+        l_xx [(B,) n, n], l_uu [(B,) m, m], l_xx_final [(B,) n, n].
+        """
+        Qs, Rs, Qfs = (2.0 * _sym(M) for M in (self.Q, self.R, self.terminal_weight))
+        dx = x - self.goal                                                # [H+1, B, n]
+        l_x = torch.cat([(Qs @ dx[:-1].unsqueeze(-1)).squeeze(-1),
+                         (Qfs @ dx[-1:].unsqueeze(-1)).squeeze(-1)])      # [H+1, B, n]
+        l_u = (Rs @ u.unsqueeze(-1)).squeeze(-1)                          # [H, B, m]
+        return l_x, l_u, Qs, Rs, Qfs
+
+
+def rollout(step: StepFn, x0: Tensor, u: Tensor) -> Tensor:
+    """Open-loop rollout x_{t+1} = step(x_t, u_t): x0 [B, n], u [H, B, m] -> x [H+1, B, n]."""
+    xs = [x0]
+    for t in range(u.shape[0]):
+        xs.append(step(xs[-1], u[t]))
+    return torch.stack(xs)
+
+
+def autodiff_linearization(step: StepFn, mode: str = "rev") -> LinearizeFn:
+    """A `linearize` for `step` from autodiff Jacobians (torch.func.jacrev / jacfwd under vmap).
+
+    A = d step / d x, B = d step / d u at (x, u), c = step(x, u) - A x - B u, so that
+    x_next ~= A x + B u + c near (x, u). `step` must be written with torch ops that `vmap`
+    supports (no in-place updates of its inputs, no data-dependent Python control flow).
+    `mode="fwd"` (jacfwd) is cheaper when n + m is small compared with n.
+    """
+    if mode not in ("rev", "fwd"):
+        raise ValueError(f"mode must be 'rev' or 'fwd', got {mode!r}")
+    jac = torch.func.jacrev if mode == "rev" else torch.func.jacfwd
+
+    def single_step(x: Tensor, u: Tensor) -> Tensor:       # x [n], u [m] -> [n]
+        return step(x.unsqueeze(0), u.unsqueeze(0)).squeeze(0)
+
+    batched_jacobians = torch.func.vmap(jac(single_step, argnums=(0, 1)))
+
+    def linearize(x: Tensor, u: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        A, B = batched_jacobians(x, u)                     # [N, n, n], [N, n, m]
+        c = step(x, u) - (A @ x.unsqueeze(-1)).squeeze(-1) - (B @ u.unsqueeze(-1)).squeeze(-1)
+        return A, B, c
+
+    return linearize
+
+
+# --------------------------------------------------------------------------------------------
+# iLQR
+# --------------------------------------------------------------------------------------------
+@dataclass
+class ILQRResult:
+    """Output of `ilqr`. Controls always lie in [u_low, u_high]."""
+
+    x: Tensor               # [H+1, B, n] state trajectory under `u` (rolled out with `step`)
+    u: Tensor               # [H, B, m]   planned controls
+    cost: Tensor            # [B]         J(x, u)
+    cost_history: Tensor    # [I+1, B]    cost before the first and after each iteration run
+    accepted: Tensor        # [I, B]      bool, whether the iteration's line search was accepted
+    alpha: Tensor           # [I, B]      accepted step size (0 where rejected / frozen)
+    mu: Tensor              # [B]         final Levenberg-Marquardt regularisation
+    converged: Tensor       # [B]         bool, episode stopped by the tolerance (or mu_max)
+    iterations: int         # I, iterations actually run (<= iters)
+
+
+def _as_bound(b: BoundLike, m: int, like: Tensor) -> Tensor:
+    b = torch.as_tensor(b, dtype=like.dtype, device=like.device)
+    return b.expand(m).clone() if b.dim() == 0 else b.reshape(m)
+
+
+def _clamp_box(u: Tensor, u_low: Tensor, u_high: Tensor) -> Tensor:
+    return torch.minimum(torch.maximum(u, u_low), u_high)
+
+
+def _masked_newton_solve(H: Tensor, g: Tensor, Q_ux: Tensor, at_low: Tensor, at_high: Tensor,
+                         lo: Tensor, hi: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+    """Minimise q(k) = g^T k + 1/2 k^T H k with the clamped dims fixed at their bound.
+
+    Clamped dims c get k_c = lo_c or hi_c, the free dims f solve H_ff k_f = -(g_f + H_fc k_c);
+    the feedback gains are K_f = -H_ff^{-1} Q_ux,f and K_c = 0. Done as one masked solve with
+    M = H on free x free, identity on the clamped dims. Shapes: H [B, m, m], g/lo/hi [B, m],
+    Q_ux [B, m, n], masks [B, m] -> k [B, m], K [B, m, n], ok [B] (Cholesky succeeded).
+    """
+    clamped = at_low | at_high
+    free = ~clamped
+    k_fixed = torch.where(at_low, lo, torch.where(at_high, hi, torch.zeros_like(lo)))
+    free_block = free.unsqueeze(-1) & free.unsqueeze(-2)                  # [B, m, m]
+    M = torch.where(free_block, H, torch.zeros_like(H)) + torch.diag_embed(clamped.to(H.dtype))
+    rhs_k = torch.where(free, -(g + (H @ k_fixed.unsqueeze(-1)).squeeze(-1)), k_fixed)
+    rhs_K = torch.where(free.unsqueeze(-1), -Q_ux, torch.zeros_like(Q_ux))
+    L, info = torch.linalg.cholesky_ex(M)
+    ok = info == 0
+    eye = torch.eye(H.shape[-1], dtype=H.dtype, device=H.device)
+    L = torch.where(ok[:, None, None], L, eye)     # keep failed episodes finite; flagged by ok
+    sol = torch.cholesky_solve(torch.cat([rhs_k.unsqueeze(-1), rhs_K], -1), L)  # [B, m, 1+n]
+    return sol[..., 0], sol[..., 1:], ok
+
+
+def _box_newton_step(H: Tensor, g: Tensor, Q_ux: Tensor, lo: Tensor, hi: Tensor,
+                     active_set_iters: int) -> tuple[Tensor, Tensor, Tensor]:
+    """Control-limited step for min_{lo <= k <= hi} g^T k + 1/2 k^T H k (Tassa et al. 2014).
+
+    1. Unconstrained Newton step k = -H^{-1} g (with K = -H^{-1} Q_ux); the dims where it leaves
+       the box are clamped at the bound they cross and the free dims are re-solved
+       (`_masked_newton_solve`).
+    2. Up to `active_set_iters` times: project k into the box and re-choose the clamped set as
+       the dims at a bound whose gradient g + H k points out of the box (the KKT sign test of
+       Tassa's boxQP), then re-solve; stop early when the set no longer changes. Step 1 alone
+       can stall: for m > 1 with a coupled H, a dim at its bound whose Newton step points out
+       but whose gradient points in stays clamped, and iLQR then converges to a non-optimal
+       point (tests/test_ilqr.py's brute-force QP exposes this with active_set_iters=0).
+    Returns k [B, m] projected into the box, gains K [B, m, n] with zero rows on the clamped
+    dims, and ok [B] (all factorisations succeeded).
+    """
+    L, info = torch.linalg.cholesky_ex(H)
+    ok = info == 0
+    eye = torch.eye(H.shape[-1], dtype=H.dtype, device=H.device)
+    L = torch.where(ok[:, None, None], L, eye)     # keep failed episodes finite; flagged by ok
+    sol = -torch.cholesky_solve(torch.cat([g.unsqueeze(-1), Q_ux], -1), L)      # [B, m, 1+n]
+    k, K = sol[..., 0], sol[..., 1:]
+    at_low, at_high = k < lo, k > hi
+    if not bool((at_low | at_high).any()):
+        return k, K, ok                            # inside the box: the Newton step stands
+    k, K, ok_solve = _masked_newton_solve(H, g, Q_ux, at_low, at_high, lo, hi)
+    ok = ok & ok_solve
+    for _ in range(active_set_iters):
+        k_box = _clamp_box(k, lo, hi)
+        grad = g + (H @ k_box.unsqueeze(-1)).squeeze(-1)
+        new_low, new_high = (k_box <= lo) & (grad > 0), (k_box >= hi) & (grad < 0)
+        if torch.equal(new_low, at_low) and torch.equal(new_high, at_high):
+            break                                  # same active set: same solution
+        at_low, at_high = new_low, new_high
+        k, K, ok_solve = _masked_newton_solve(H, g, Q_ux, at_low, at_high, lo, hi)
+        ok = ok & ok_solve
+    return _clamp_box(k, lo, hi), K, ok
+
+
+def _backward_pass(A: Tensor, Bm: Tensor, l_x: Tensor, l_u: Tensor, l_xx: Tensor, l_uu: Tensor,
+                   l_xx_final: Tensor, u_bar: Tensor, u_low: Tensor, u_high: Tensor, mu: Tensor,
+                   active_set_iters: int) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:
+    """iLQR backward pass in deviation coordinates dx, du about the nominal (x_bar, u_bar).
+
+    With dx' = A_t dx + B_t du and V' the next value expansion (V_x, V_xx):
+        Q_x  = l_x + A^T V_x          Q_u  = l_u + B^T V_x
+        Q_xx = l_xx + A^T V_xx A      Q_ux = B^T V_xx A      Q_uu = l_uu + B^T V_xx B
+    the step solves the box QP with H = Q_uu + mu I (`_box_newton_step`) for du = k + K dx, and
+    the value expansion is updated with that k, K (Tassa et al. 2012, eq. 11):
+        V_x  = Q_x + K^T Q_uu k + K^T Q_u + Q_ux^T k
+        V_xx = Q_xx + K^T Q_uu K + K^T Q_ux + Q_ux^T K.
+    The predicted cost change of step size alpha is alpha dV1 + alpha^2 dV2 with
+    dV1 = sum_t k^T Q_u, dV2 = sum_t 1/2 k^T Q_uu k.
+
+    A [H, B, n, n], Bm [H, B, n, m], l_x [H+1, B, n], l_u [H, B, m], u_bar [H, B, m], mu [B]
+    -> k [H, B, m], K [H, B, m, n], dV1 [B], dV2 [B], ok [B].
+    """
+    H_steps, batch, m = u_bar.shape
+    eye_m = torch.eye(m, dtype=u_bar.dtype, device=u_bar.device)
+    V_x = l_x[-1]                                                        # [B, n]
+    V_xx = l_xx_final.expand(batch, *l_xx_final.shape[-2:])              # [B, n, n]
+    ks, Ks = [None] * H_steps, [None] * H_steps
+    dV1 = torch.zeros(batch, dtype=u_bar.dtype, device=u_bar.device)
+    dV2 = torch.zeros_like(dV1)
+    ok = torch.ones(batch, dtype=torch.bool, device=u_bar.device)
+    for t in reversed(range(H_steps)):
+        At, Bt = A[t], Bm[t]                                             # [B, n, n], [B, n, m]
+        Q_x = l_x[t] + (At.mT @ V_x.unsqueeze(-1)).squeeze(-1)           # [B, n]
+        Q_u = l_u[t] + (Bt.mT @ V_x.unsqueeze(-1)).squeeze(-1)           # [B, m]
+        V_A = V_xx @ At
+        Q_xx = l_xx + At.mT @ V_A                                        # [B, n, n]
+        Q_ux = Bt.mT @ V_A                                               # [B, m, n]
+        Q_uu = l_uu + Bt.mT @ V_xx @ Bt                                  # [B, m, m]
+        k, K, ok_t = _box_newton_step(Q_uu + mu[:, None, None] * eye_m, Q_u, Q_ux,
+                                      u_low - u_bar[t], u_high - u_bar[t], active_set_iters)
+        ok = ok & ok_t
+        Quu_k = (Q_uu @ k.unsqueeze(-1)).squeeze(-1)                     # [B, m]
+        V_x = (Q_x + (K.mT @ (Quu_k + Q_u).unsqueeze(-1)).squeeze(-1)
+               + (Q_ux.mT @ k.unsqueeze(-1)).squeeze(-1))
+        K_Qux = K.mT @ Q_ux
+        V_xx = _sym(Q_xx + K.mT @ Q_uu @ K + K_Qux + K_Qux.mT)
+        dV1 = dV1 + (k * Q_u).sum(-1)
+        dV2 = dV2 + 0.5 * (k * Quu_k).sum(-1)
+        ks[t], Ks[t] = k, K
+    return torch.stack(ks), torch.stack(Ks), dV1, dV2, ok
+
+
+def _line_search_rollout(step: StepFn, x0: Tensor, x_bar: Tensor, u_bar: Tensor, k: Tensor,
+                         K: Tensor, alphas: Tensor, u_low: Tensor, u_high: Tensor
+                         ) -> tuple[Tensor, Tensor]:
+    """Closed-loop rollouts for all step sizes at once (one `step` call per time step):
+
+        u_t = clamp(u_bar_t + alpha k_t + K_t (x_t - x_bar_t), u_low, u_high),
+        x_{t+1} = step(x_t, u_t).
+
+    x0 [B, n], x_bar [H+1, B, n], u_bar/k [H, B, m], K [H, B, m, n], alphas [a]
+    -> x [H+1, a, B, n], u [H, a, B, m].
+    """
+    n_alpha, (batch, n), m = alphas.shape[0], x0.shape, u_bar.shape[-1]
+    x = x0.expand(n_alpha, batch, n)
+    xs, us = [x], []
+    for t in range(u_bar.shape[0]):
+        feedback = (K[t] @ (x - x_bar[t]).unsqueeze(-1)).squeeze(-1)      # [a, B, m]
+        u = _clamp_box(u_bar[t] + alphas[:, None, None] * k[t] + feedback, u_low, u_high)
+        x = step(x.reshape(n_alpha * batch, n), u.reshape(n_alpha * batch, m))
+        x = x.reshape(n_alpha, batch, n)
+        xs.append(x)
+        us.append(u)
+    return torch.stack(xs), torch.stack(us)
+
+
+@torch.no_grad()
+def ilqr(x0: Tensor, u_init: Tensor, dynamics: Union[Dynamics, tuple[StepFn, LinearizeFn]],
+         cost: QuadraticCost, u_low: BoundLike, u_high: BoundLike, iters: int = 10, *,
+         alphas: Sequence[float] = DEFAULT_ALPHAS, mu_init: float = 1e-6, mu_min: float = 1e-6,
+         mu_max: float = 1e10, mu_factor: float = 10.0, tol: float = 1e-9,
+         active_set_iters: int = 3, max_backward_tries: int = 8) -> ILQRResult:
+    """Batched iLQR with box-bounded controls. For every episode b independently it solves
+
+        min_{u_0..u_{H-1}}  sum_{t=0}^{H-1} [ (x_t - g_b)^T Q (x_t - g_b) + u_t^T R u_t ]
+                            + (x_H - g_b)^T Q_f (x_H - g_b)
+        s.t.  x_0 = x0_b,   x_{t+1} = step(x_t, u_t),   u_low <= u_t <= u_high (elementwise),
+
+    locally: each iteration linearizes the dynamics along the nominal trajectory (one
+    `linearize` call on all H*B points), runs the control-limited backward pass
+    (`_backward_pass`; Levenberg-Marquardt mu I on Q_uu, per episode), and rolls all step
+    sizes `alphas` out in one batched closed-loop rollout (`_line_search_rollout`). Per episode
+    the lowest-cost candidate is accepted if it lowers the cost (then mu /= mu_factor, set to 0
+    below mu_min); otherwise the old trajectory is kept and mu = max(mu * mu_factor, mu_min).
+    The cost is thus non-increasing over iterations. Only A, B of the local linear model are
+    used (deviation form); the nominal trajectory always comes from `step`.
+
+    An episode is frozen (converged) once an accepted improvement, or the predicted change
+    |dV1 + dV2| of a step with mu <= mu_min, is <= tol * |J|, or once mu exceeds mu_max; the
+    loop stops when all episodes are frozen.
+    Freezing is per episode, so solving B episodes together equals solving each alone.
+
+    Args:
+        x0: [B, n] start states. u_init: [H, B, m] initial controls (clamped into the box).
+        dynamics: object with `.step` / `.linearize`, or a `(step, linearize)` tuple.
+        cost: `QuadraticCost` with goal [B, n]. u_low, u_high: [m] (or scalars) box bounds.
+        iters: maximum number of iterations. alphas: line-search step sizes.
+        active_set_iters: gradient-based active-set refinements per box QP (0 = one projected
+            Newton step exactly as in Tassa et al. 2014's clamping rule).
+        max_backward_tries: backward-pass retries with mu raised for episodes whose Q_uu + mu I
+            is not positive definite.
+    """
+    if x0.dim() != 2 or u_init.dim() != 3 or u_init.shape[1] != x0.shape[0]:
+        raise ValueError(f"expected x0 [B, n] and u_init [H, B, m], got {tuple(x0.shape)} "
+                         f"and {tuple(u_init.shape)}")
+    dynamics = as_dynamics(dynamics)
+    H_steps, batch, m = u_init.shape
+    n = x0.shape[-1]
+    u_low, u_high = _as_bound(u_low, m, x0), _as_bound(u_high, m, x0)
+    if bool((u_low > u_high).any()):
+        raise ValueError("u_low must be <= u_high")
+    cost = cost.to(x0.dtype, x0.device)
+    alphas_t = torch.as_tensor(alphas, dtype=x0.dtype, device=x0.device)
+    arange_b = torch.arange(batch, device=x0.device)
+
+    u_bar = _clamp_box(u_init.to(x0), u_low, u_high)                     # [H, B, m]
+    x_bar = rollout(dynamics.step, x0, u_bar)                             # [H+1, B, n]
+    J = cost.trajectory_cost(x_bar, u_bar)                                # [B]
+    mu = torch.full((batch,), float(mu_init), dtype=x0.dtype, device=x0.device)
+    done = torch.zeros(batch, dtype=torch.bool, device=x0.device)
+    history, accepted_hist, alpha_hist = [J], [], []
+
+    trajectory_changed = True
+    for _ in range(iters):
+        if trajectory_changed:   # after an iteration rejected everywhere, reuse the expansion
+            A, Bm, _ = dynamics.linearize(x_bar[:-1].reshape(H_steps * batch, n),
+                                          u_bar.reshape(H_steps * batch, m))
+            A = A.reshape(H_steps, batch, n, n)
+            Bm = Bm.reshape(H_steps, batch, n, m)
+            l_x, l_u, l_xx, l_uu, l_xx_final = cost.derivatives(x_bar, u_bar)
+
+        for _try in range(max_backward_tries):
+            k, K, dV1, dV2, ok = _backward_pass(A, Bm, l_x, l_u, l_xx, l_uu, l_xx_final, u_bar,
+                                                u_low, u_high, mu, active_set_iters)
+            failed = ~ok & ~done
+            if not bool(failed.any()):
+                break
+            mu = torch.where(failed, torch.clamp(mu * mu_factor, min=mu_min), mu)
+        mu_used = mu
+        k = torch.where(ok[None, :, None], k, torch.zeros_like(k))
+        K = torch.where(ok[None, :, None, None], K, torch.zeros_like(K))
+
+        x_cand, u_cand = _line_search_rollout(dynamics.step, x0, x_bar, u_bar, k, K, alphas_t,
+                                              u_low, u_high)   # [H+1, a, B, n], [H, a, B, m]
+        J_cand = cost.trajectory_cost(x_cand, u_cand)                     # [a, B]
+        J_cand = torch.where(torch.isfinite(J_cand), J_cand, torch.full_like(J_cand, torch.inf))
+        J_best, best = J_cand.min(0)                                      # [B]
+        accept = ~done & ok & (J_best < J)
+        trajectory_changed = bool(accept.any())
+
+        x_bar = torch.where(accept[None, :, None], x_cand[:, best, arange_b], x_bar)
+        u_bar = torch.where(accept[None, :, None], u_cand[:, best, arange_b], u_bar)
+        improvement = J - J_best
+        J_old, J = J, torch.where(accept, J_best, J)
+
+        mu_down = mu / mu_factor
+        mu_down = torch.where(mu_down < mu_min, torch.zeros_like(mu), mu_down)
+        mu_up = torch.clamp(mu * mu_factor, min=mu_min)
+        mu = torch.where(done, mu, torch.where(accept, mu_down, mu_up))
+
+        # the predicted change only signals convergence for a (nearly) unregularised step: a
+        # large mu shrinks k and with it the prediction, far from a minimum
+        scale = tol * J_old.abs()
+        newly_done = ((ok & (mu_used <= mu_min) & ((dV1 + dV2).abs() <= scale))
+                      | (accept & (improvement <= scale)) | (mu > mu_max))
+        history.append(J)
+        accepted_hist.append(accept)
+        alpha_hist.append(torch.where(accept, alphas_t[best], torch.zeros_like(J)))
+        done = done | newly_done
+        if bool(done.all()):
+            break
+
+    iterations = len(accepted_hist)
+    empty = torch.zeros(0, batch, device=x0.device)
+    return ILQRResult(
+        x=x_bar, u=u_bar, cost=J, cost_history=torch.stack(history),
+        accepted=torch.stack(accepted_hist) if iterations else empty.bool(),
+        alpha=torch.stack(alpha_hist) if iterations else empty.to(x0.dtype),
+        mu=mu, converged=done, iterations=iterations)
+
+
+# --------------------------------------------------------------------------------------------
+# Receding horizon (MPC)
+# --------------------------------------------------------------------------------------------
+class RecedingHorizonPlanner:
+    """Model-predictive control with iLQR, as in the paper's section 3.4 (SPEC section 4).
+
+    `reset(x0, goal)`: the initial reference is H uniform random actions in the box, rolled out
+    through the model. Each `act(x)` (x the current, re-encoded state [B, n]) runs `iters`
+    iLQR iterations from x warm-started with the current plan, returns the first action [B, m],
+    then shifts the plan by one step and appends a fresh uniform random action. All B episodes
+    are planned in one batched iLQR call. Random actions come only from `generator`.
+
+    The cost (Q, R, optional Q_final, goal) can be given at construction and/or at `reset`;
+    values passed to `reset` override those from construction. `ilqr_options` are forwarded to
+    `ilqr` (alphas, mu_init, tol, ...). After `act`, `last_result` / `planned_states` /
+    `planned_actions` hold the iLQR plan just computed (before the shift), for plotting.
+    """
+
+    def __init__(self, dynamics: Union[Dynamics, tuple[StepFn, LinearizeFn]], horizon: int,
+                 u_low: Union[Tensor, Sequence[float]], u_high: Union[Tensor, Sequence[float]],
+                 *, generator: torch.Generator, iters: int = 3,
+                 Q: Optional[Tensor] = None, R: Optional[Tensor] = None,
+                 Q_final: Optional[Tensor] = None, goal: Optional[Tensor] = None,
+                 ilqr_options: Optional[dict[str, Any]] = None):
+        if horizon < 1:
+            raise ValueError(f"horizon must be >= 1, got {horizon}")
+        self.dynamics = as_dynamics(dynamics)
+        self.horizon = int(horizon)
+        self.u_low = torch.as_tensor(u_low).reshape(-1)            # [m]
+        self.u_high = torch.as_tensor(u_high).reshape(-1)          # [m]
+        if self.u_low.shape != self.u_high.shape:
+            raise ValueError("u_low and u_high must both be [m]")
+        self.generator = generator
+        self.iters = int(iters)
+        self.Q, self.R, self.Q_final, self.goal = Q, R, Q_final, goal
+        self.ilqr_options = dict(ilqr_options or {})
+        self.cost: Optional[QuadraticCost] = None
+        self.last_result: Optional[ILQRResult] = None
+        self._u_plan: Optional[Tensor] = None            # [H, B, m]
+        self._x_plan: Optional[Tensor] = None            # [H+1, B, n]
+
+    def _random_actions(self, steps: int, batch: int) -> Tensor:
+        """Uniform random actions in the box, [steps, B, m]."""
+        m = self.u_low.numel()
+        r = torch.rand(steps, batch, m, generator=self.generator, device=self.generator.device,
+                       dtype=self.u_low.dtype)
+        r = r.to(self.u_low.device)
+        return self.u_low + r * (self.u_high - self.u_low)
+
+    @torch.no_grad()
+    def reset(self, x0: Tensor, goal: Optional[Tensor] = None, *, Q: Optional[Tensor] = None,
+              R: Optional[Tensor] = None, Q_final: Optional[Tensor] = None) -> None:
+        """Start B new episodes from x0 [B, n] towards goal [B, n] (or [n])."""
+        goal = self.goal if goal is None else goal
+        Q = self.Q if Q is None else Q
+        R = self.R if R is None else R
+        Q_final = self.Q_final if Q_final is None else Q_final
+        if goal is None or Q is None or R is None:
+            raise ValueError("goal, Q and R must be given at construction or at reset")
+        batch, n = x0.shape
+        goal = torch.as_tensor(goal).to(x0).expand(batch, n)
+        as_t = lambda M: None if M is None else torch.as_tensor(M)  # noqa: E731 (numpy, lists)
+        self.cost = QuadraticCost(as_t(Q), as_t(R), goal, as_t(Q_final)).to(x0.dtype, x0.device)
+        self.u_low = self.u_low.to(x0)
+        self.u_high = self.u_high.to(x0)
+        self._u_plan = self._random_actions(self.horizon, batch)
+        self._x_plan = rollout(self.dynamics.step, x0, self._u_plan)
+        self.last_result = None
+
+    @torch.no_grad()
+    def act(self, x: Tensor) -> Tensor:
+        """Replan from the current state x [B, n]; return the first planned action [B, m]."""
+        if self._u_plan is None or self.cost is None:
+            raise RuntimeError("call reset() before act()")
+        result = ilqr(x, self._u_plan, self.dynamics, self.cost, self.u_low, self.u_high,
+                      iters=self.iters, **self.ilqr_options)
+        self.last_result = result
+        self._x_plan = result.x
+        self._u_plan = torch.cat([result.u[1:], self._random_actions(1, x.shape[0])])
+        return result.u[0]
+
+    @property
+    def planned_states(self) -> Optional[Tensor]:
+        """Last planned state trajectory [H+1, B, n] (after reset: the random reference)."""
+        return self._x_plan
+
+    @property
+    def planned_actions(self) -> Optional[Tensor]:
+        """Last planned controls [H, B, m] (after reset: the random reference)."""
+        return self.last_result.u if self.last_result is not None else self._u_plan

@@ -1,0 +1,96 @@
+"""RCE and E2C: losses are finite and trainable, and each model's transition is what it claims."""
+import pytest
+import torch
+from omegaconf import OmegaConf
+
+from baselines.e2c import E2C
+from rce.gaussian import kl_diag
+from rce.linalg import rank_one_apply
+from rce.model import RCE
+
+NET = OmegaConf.create({"kind": "mlp", "encoder_hidden": [32, 32], "decoder_hidden": [32, 32]})
+TRANS = OmegaConf.create({"l1": 16, "l2": 5, "l3": 16, "l5": 8, "l6": 8})
+SHAPE = (1, 8, 8)
+
+
+def _dots(pos):
+    """8x8 images of a 2x2 block at integer positions [n, 2] in 0..6."""
+    img = torch.zeros(len(pos), *SHAPE)
+    for i, (a, b) in enumerate(pos.tolist()):
+        img[i, 0, a : a + 2, b : b + 2] = 1.0
+    return img
+
+
+def _batch(seed=0, n=16):
+    """A toy planar system: the block moves by u (in {-1, 0, 1}^2) inside the image."""
+    g = torch.Generator().manual_seed(seed)
+    pos = torch.randint(1, 6, (n, 2), generator=g)
+    u = torch.randint(-1, 2, (n, 2), generator=g)
+    return {"x": _dots(pos), "u": u.float(), "x_next": _dots(pos + u)}
+
+
+@pytest.mark.parametrize("cls", [RCE, E2C])
+def test_loss_is_finite_and_decreases(cls):
+    torch.manual_seed(0)
+    model = cls(SHAPE, 2, 3, NET, TRANS)
+    batch = _batch()
+    opt = torch.optim.Adam(model.parameters(), lr=3e-3)
+    first, terms = model.loss(batch)
+    assert torch.isfinite(first) and all(torch.isfinite(v) for v in terms.values())
+    for _ in range(150):
+        loss, _ = model.loss(batch)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    torch.manual_seed(1)
+    assert model.loss(batch)[0] < 0.5 * first
+
+
+def test_rce_loss_terms_combine_as_eq13():
+    torch.manual_seed(0)
+    model = RCE(SHAPE, 2, 3, NET, TRANS, middle_weight_start=10, middle_weight_end=1, middle_weight_epochs=10)
+    batch = _batch()
+    model.begin_epoch(0, 20)
+    assert model.middle_weight == 10
+    torch.manual_seed(3)
+    loss, t = model.loss(batch)
+    expected = t["bce_next"] + 10 * (t["kl_backward"] - t["entropy_next"]) + t["nll_z"]
+    assert torch.allclose(loss, expected, rtol=1e-5)
+    model.begin_epoch(5, 20)
+    assert model.middle_weight == pytest.approx(5.5)
+    model.begin_epoch(15, 20)
+    assert model.middle_weight == 1
+
+
+def test_rce_forward_prediction_inverts_the_reverse_transition():
+    """z_t = M (z_hat - B u - c) and z_hat = A z_t + B u + c with A = M^-1 at the same point."""
+    torch.manual_seed(0)
+    model = RCE(SHAPE, 2, 3, NET, TRANS)
+    z_bar, u = torch.randn(10, 3), torch.randn(10, 2)
+    w, r, B, c = model.linearization(z_bar, u)
+    assert torch.all(w >= 0) and torch.all(r >= 0)
+    z_hat = torch.randn(10, 3)
+    z_t = rank_one_apply(w, r, z_hat - (B @ u[..., None]).squeeze(-1) - c)
+    A, B2, c2 = model.linearize(z_bar, u)
+    back = (A @ z_t[..., None]).squeeze(-1) + (B2 @ u[..., None]).squeeze(-1) + c2
+    assert torch.allclose(back, z_hat, atol=1e-5)
+
+
+def test_e2c_step_uses_its_transition_matrices():
+    torch.manual_seed(0)
+    model = E2C(SHAPE, 2, 3, NET, TRANS)
+    z, u = torch.randn(7, 3), torch.randn(7, 2)
+    A, B, o = model.linearize(z, u)
+    v, r, _, _ = model.transition(z)
+    assert torch.allclose(A, torch.eye(3) + v[:, :, None] * r[:, None, :])
+    assert torch.allclose(model.step(z, u), (A @ z[..., None]).squeeze(-1) + (B @ u[..., None]).squeeze(-1) + o)
+
+
+def test_e2c_transition_kl_counts_the_variance_once():
+    """With A = I (v = 0) the transition KL is the diagonal KL of the two encoder Gaussians."""
+    from rce.gaussian import kl_rank_one_to_diag
+
+    m0, l0, m1, l1 = (torch.randn(4, 3, dtype=torch.float64) for _ in range(4))
+    A = torch.eye(3, dtype=torch.float64).expand(4, 3, 3)
+    got = kl_rank_one_to_diag(m0, A, l0, torch.zeros(4, dtype=torch.float64), m1, l1)
+    assert torch.allclose(got, kl_diag(m0, l0, m1, l1))
