@@ -88,11 +88,6 @@ def execute(cfg) -> dict:
         if metrics.get("status") == "ok":
             log.info("already done: %s (overwrite=true to redo)", final)
             return metrics
-    stage = final.with_name(final.name + ".partial")
-    if stage.exists():
-        shutil.rmtree(stage)
-    stage.mkdir(parents=True)
-
     torch.set_num_threads(cfg.threads or os.cpu_count() or 1)
     torch.manual_seed(cfg.seed)
     device = resolve_device(cfg.device)
@@ -104,9 +99,12 @@ def execute(cfg) -> dict:
                      "reason": None, **{k: None for k in METRIC_KEYS},
                      "train_seconds": 0.0, "plan_seconds": 0.0, "data_seconds": 0.0,
                      "versions": versions(), "sizes": sizes.__dict__}
-    resolved = OmegaConf.to_yaml(cfg, resolve=True)
-    atomic_write_text(stage / "config.yaml", resolved)
-    model = build_model(cfg, domain, device)
+    model = build_model(cfg, domain, device)   # raises on bad model.params: before any write
+    stage = final.with_name(final.name + ".partial")
+    if stage.exists():
+        shutil.rmtree(stage)
+    stage.mkdir(parents=True)
+    atomic_write_text(stage / "config.yaml", OmegaConf.to_yaml(cfg, resolve=True))
     generator = torch.Generator().manual_seed(cfg.seed)
     history: list = []
     try:
@@ -147,9 +145,14 @@ def _plan(cfg, domain, entry, model, sizes, generator, device) -> dict:
     start, goal = domain.start_goal(rng, cfg.plan.episodes)
     policy = entry.make_policy(domain, model, cfg.plan, sizes.mpc_horizon, cfg.profile.ilqr_iters,
                                generator, device)
+    # iLQR works on tiny matrices: extra threads only add synchronisation (measured: 1 thread
+    # is faster and much steadier than 2 on a shared 2-core machine)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
     t0 = time.perf_counter()
     with tqdm(total=sizes.T, desc="plan", unit="step", disable=None if cfg.progress else True, leave=False) as bar:
         ep = run_episodes(domain, policy, start, goal, sizes.T, rng, progress=bar)
+    torch.set_num_threads(threads)
     return {"plan_loss": float(ep.plan_loss.mean()), "success": float(ep.success.mean()),
             "plan_seconds": time.perf_counter() - t0,
             "episodes": {"plan_loss": ep.plan_loss.tolist(), "success": ep.success.tolist(),

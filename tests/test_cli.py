@@ -1,0 +1,80 @@
+"""The real `rce-bench` command through subprocess: smoke runs and bad input (cleanrl-style)."""
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+KEYS = {"model", "env", "noise", "seed", "profile", "status", "recon_loss", "pred_loss", "plan_loss",
+        "success", "latent_r2", "train_seconds", "plan_seconds", "versions"}
+
+
+def rce_bench(*args, cwd=None):
+    env = {**os.environ, "MUJOCO_GL": "egl"}
+    return subprocess.run([sys.executable, "-m", "bench.cli", *args], capture_output=True,
+                          text=True, env=env, cwd=cwd, timeout=300)
+
+
+@pytest.mark.parametrize("model", ["rce", "e2c", "oracle"])
+def test_smoke_run_writes_a_complete_run_directory(tmp_path, model):
+    out = rce_bench("run", f"model={model}", "env=planar", "noise=2", "seed=3", "profile=smoke",
+                    f"results_dir={tmp_path}")
+    assert out.returncode == 0, out.stderr
+    run = tmp_path / "runs" / "planar" / model / "noise=2" / "seed=3"
+    metrics = json.loads((run / "metrics.json").read_text())
+    assert KEYS <= set(metrics)
+    assert metrics["status"] == "ok" and metrics["model"] == model and metrics["noise"] == 2.0
+    assert metrics["seed"] == 3 and metrics["profile"] == "smoke"
+    assert metrics["plan_loss"] > 0 and metrics["success"] in (0.0, 1.0)
+    assert (run / "config.yaml").exists() and (run / "train_log.csv").exists()
+    assert not (run.parent / "seed=3.partial").exists()
+    learned = model != "oracle"
+    assert (run / "checkpoint.pt").exists() == learned
+    for key in ("recon_loss", "pred_loss", "latent_r2"):
+        assert (metrics[key] is not None) == learned
+    if learned:
+        log = (run / "train_log.csv").read_text().splitlines()
+        assert len(log) == 1 + 2  # header + the smoke profile's 2 epochs
+        assert metrics["recon_loss"] > 0 and metrics["pred_loss"] > 0
+    # asked again, the finished run is skipped, not redone
+    again = rce_bench("run", f"model={model}", "env=planar", "noise=2", "seed=3", "profile=smoke",
+                      f"results_dir={tmp_path}")
+    assert again.returncode == 0 and "already done" in again.stderr
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["model=foo"], "unknown model 'foo'; valid: e2c, oracle, random, rce"),
+    (["env=mars"], "unknown env 'mars'; valid: planar"),
+    (["profile=huge"], "unknown profile 'huge'"),
+    (["noise=-1"], "invalid value for noise: -1.0"),
+    (["noise=abc"], "could not be converted to Float"),
+    (["seed=1.5"], "could not be converted to Integer"),
+    (["device=tpu"], "invalid value for device: 'tpu'; valid: cpu | cuda | auto"),
+    (["env.n_z=0"], "invalid value for env.n_z: 0"),
+    (["nosuchkey=1"], "Key 'nosuchkey' not in 'Config'"),
+    (["model.params.bogus=1"], "Key 'bogus' is not in struct"),
+    (["+model.params.bogus=1"], "do not fit its constructor"),
+])
+def test_bad_input_is_one_clear_line_with_exit_2_and_writes_nothing(tmp_path, args, needle):
+    out = rce_bench("run", *args, "profile=smoke", f"results_dir={tmp_path / 'results'}")
+    assert out.returncode == 2
+    assert needle in out.stderr
+    assert "Traceback" not in out.stderr and len(out.stderr.strip().splitlines()) == 1
+    runs = tmp_path / "results" / "runs"
+    assert not runs.exists() or not any(runs.rglob("*"))
+
+
+def test_unwritable_results_folder_fails_before_any_work(tmp_path):
+    blocker = tmp_path / "a_file"
+    blocker.write_text("not a folder")
+    out = rce_bench("run", "model=oracle", "profile=smoke", f"results_dir={blocker / 'results'}")
+    assert out.returncode == 2
+    assert "is not writable" in out.stderr and "results_dir=" in out.stderr
+    assert "Traceback" not in out.stderr
+
+
+def test_unknown_command_and_list():
+    assert rce_bench("fly").returncode == 2
+    listing = rce_bench("list")
+    assert listing.returncode == 0 and "model: e2c, oracle, random, rce" in listing.stdout
