@@ -1,6 +1,8 @@
-# The appendix's networks, sample counts and horizons, trained to convergence.
+# The appendix's networks, sample counts and horizons, trained longer (the paper gives no epoch
+# count or learning rate; these follow the quick profile's, which escape the collapsed solution).
 name: paper
 epochs: 500
-batch_size: 128
+batch_size: 32
+lr: 1.0e-3
 ilqr_iters: 10
 seeds: 20

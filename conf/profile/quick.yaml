@@ -1,6 +1,9 @@
-# The paper's networks and data, fewer epochs: minutes per run on a laptop CPU, still learns.
+# The paper's networks and data, 100 epochs: minutes per run on a laptop CPU, still learns.
+# lr 1e-3 and batch 32 (4x the updates of batch 128 per epoch): at the SPEC's defaults
+# (5e-4, 128) both models sat in the collapsed "obstacles only" solution for 100 epochs.
 name: quick
 epochs: 100
-batch_size: 128
+batch_size: 32
+lr: 1.0e-3
 ilqr_iters: 5
 seeds: 5

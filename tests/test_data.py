@@ -1,0 +1,51 @@
+"""Datasets: determinism, the cache key (noise as a float), checksums and regeneration."""
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import numpy as np
+import pytest
+import torch
+
+from bench.data import generate, load_or_generate
+from bench.domains import build_domain
+
+
+def _same(a, b):
+    return all(torch.equal(getattr(a, k), getattr(b, k)) for k in ("x", "u", "x_next", "s", "s_next"))
+
+
+def test_same_seed_same_data_other_seed_other_data():
+    d = build_domain("planar", {}, 1.0)
+    a, b, c = generate(d, 64, 5), generate(d, 64, 5), generate(d, 64, 6)
+    assert all(np.array_equal(a[k], b[k]) for k in a)
+    assert not np.array_equal(a["s"], c["s"])
+    assert a["x"].dtype == np.uint8 and a["x"].shape == (64, 1, 40, 40)
+    # x_next is the image of s_next
+    assert np.array_equal(a["x_next"][:, 0], np.rint(d.render(a["s_next"]) * 255).astype(np.uint8))
+
+
+def test_cache_is_keyed_by_noise_split_and_reused(tmp_path):
+    d0, d2 = build_domain("planar", {}, 0.0), build_domain("planar", {}, 2.0)
+    a = load_or_generate(d0, 32, 1, "train", tmp_path)
+    b = load_or_generate(d2, 32, 1, "train", tmp_path)
+    t = load_or_generate(d0, 32, 1, "test", tmp_path)
+    assert len(list((tmp_path / "planar").glob("*.npz"))) == 3
+    assert not torch.equal(a.s_next, b.s_next) and not torch.equal(a.s, t.s)
+    again = load_or_generate(d0, 32, 1, "train", tmp_path)
+    assert _same(a, again)
+    # noise 2 and 2.0 are the same level: one cache entry
+    load_or_generate(build_domain("planar", {}, 2), 32, 1, "train", tmp_path)
+    assert len(list((tmp_path / "planar").glob("*.npz"))) == 3
+
+
+def test_corrupt_cache_is_detected_and_regenerated(tmp_path, caplog):
+    d = build_domain("planar", {}, 0.0)
+    a = load_or_generate(d, 32, 1, "train", tmp_path)
+    (path,) = (tmp_path / "planar").glob("*.npz")
+    path.write_bytes(path.read_bytes()[:-100])  # truncate
+    with caplog.at_level("WARNING"):
+        b = load_or_generate(d, 32, 1, "train", tmp_path)
+    assert "checksum" in caplog.text and _same(a, b)
+    b2 = load_or_generate(d, 32, 1, "train", tmp_path)  # and the regenerated file is good
+    assert _same(a, b2)
