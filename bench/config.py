@@ -91,6 +91,8 @@ class Config:
     results_dir: str = "results"
     progress: bool = True                  # progress bars on a terminal
     overwrite: bool = False                # redo a run whose metrics.json says status ok
+    checkpoint_every: int = 10             # epochs between training checkpoints (0: only the last)
+    bad_checkpoint: str = "error"          # an unreadable checkpoint: error | restart
 
 
 def register_configs() -> None:
@@ -99,6 +101,7 @@ def register_configs() -> None:
 
 DEVICES = ("cpu", "cuda", "auto")
 JACOBIANS = ("model", "autodiff")
+BAD_CHECKPOINT = ("error", "restart")
 
 
 def _check(ok: bool, key: str, value: Any, valid: str) -> None:
@@ -126,6 +129,9 @@ def validate(cfg) -> None:
     _check(cfg.env.T >= 1, "env.T", cfg.env.T, "an integer >= 1")
     _check(cfg.env.mpc_horizon >= 1, "env.mpc_horizon", cfg.env.mpc_horizon, "an integer >= 1")
     _check(cfg.plan.episodes >= 1, "plan.episodes", cfg.plan.episodes, "an integer >= 1")
+    _check(cfg.checkpoint_every >= 0, "checkpoint_every", cfg.checkpoint_every, "an integer >= 0")
+    _check(cfg.bad_checkpoint in BAD_CHECKPOINT, "bad_checkpoint", cfg.bad_checkpoint,
+           " | ".join(BAD_CHECKPOINT))
     _check(cfg.plan.jacobian in JACOBIANS, "plan.jacobian", cfg.plan.jacobian, " | ".join(JACOBIANS))
     if cfg.device == "cuda":
         import torch

@@ -101,9 +101,10 @@ def execute(cfg) -> dict:
                      "versions": versions(), "sizes": sizes.__dict__}
     model = build_model(cfg, domain, device)   # raises on bad model.params: before any write
     stage = final.with_name(final.name + ".partial")
-    if stage.exists():
+    resume = _resume_state(stage, cfg)
+    if resume is None and stage.exists():
         shutil.rmtree(stage)
-    stage.mkdir(parents=True)
+    stage.mkdir(parents=True, exist_ok=True)
     atomic_write_text(stage / "config.yaml", OmegaConf.to_yaml(cfg, resolve=True))
     generator = torch.Generator().manual_seed(cfg.seed)
     history: list = []
@@ -117,16 +118,16 @@ def execute(cfg) -> dict:
             result = train(model, train_set, epochs=cfg.profile.epochs,
                            batch_size=cfg.profile.batch_size, lr=cfg.profile.lr,
                            weight_decay=cfg.profile.weight_decay, device=device,
-                           generator=generator, progress=cfg.progress)
+                           generator=generator, progress=cfg.progress,
+                           checkpoint_every=cfg.checkpoint_every, resume=resume,
+                           save_state=lambda state: save_checkpoint(stage / "checkpoint.pt", state))
             history = result.history
             metrics["train_seconds"] = result.seconds
             metrics["train_terms"] = {k: v for k, v in history[-1].items()
                                       if k not in ("epoch", "seconds")} if history else {}
             metrics.update(prediction_losses(model, test_set, device))
             metrics["latent_r2"] = linear_r2(latent_means(model, test_set, device), test_set.s)
-            atomic_write(stage / "checkpoint.pt",
-                         lambda tmp: torch.save({"model": model.state_dict(),
-                                                 "epoch": cfg.profile.epochs}, tmp))
+            save_checkpoint(stage / "checkpoint.pt", result.final_state)
         metrics.update(_plan(cfg, domain, entry, model, sizes, generator, device))
     except TrainingDiverged as err:
         metrics.update(status="failed", reason=str(err), failed_epoch=err.epoch,
@@ -138,6 +139,48 @@ def execute(cfg) -> dict:
         shutil.rmtree(final)
     os.replace(stage, final)
     return metrics
+
+
+class CheckpointError(ValueError):
+    """A checkpoint file cannot be read (truncated, altered, or not a checkpoint)."""
+
+
+def save_checkpoint(path: Path, state: dict) -> None:
+    atomic_write(path, lambda tmp: torch.save(state, tmp))
+
+
+def load_checkpoint(path: Path) -> dict:
+    """A checkpoint written by save_checkpoint; tensors and plain containers only (no code)."""
+    try:
+        return torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as err:  # noqa: BLE001 - zip, pickle and EOF errors all mean "unreadable"
+        raise CheckpointError(f"checkpoint {str(path)!r} is unreadable ({type(err).__name__}: "
+                              f"{str(err).splitlines()[0] if str(err) else 'no detail'}); delete "
+                              f"it, or pass bad_checkpoint=restart to start the run afresh") from None
+
+
+def _results_key(cfg) -> str:
+    """The part of the config that determines a run's results (not threads, progress, ...)."""
+    return OmegaConf.to_yaml(OmegaConf.masked_copy(cfg, ["model", "env", "profile", "plan",
+                                                         "noise", "seed"]), resolve=True)
+
+
+def _resume_state(stage: Path, cfg) -> dict | None:
+    """The training state to resume from: a killed run's last checkpoint, if it is this run's."""
+    ckpt, conf = stage / "checkpoint.pt", stage / "config.yaml"
+    if not (ckpt.exists() and conf.exists()):
+        return None
+    if _results_key(OmegaConf.load(conf)) != _results_key(cfg):
+        log.info("discarding %s: it was started with another config", stage)
+        return None
+    try:
+        state = load_checkpoint(ckpt)
+    except CheckpointError:
+        if cfg.bad_checkpoint == "restart":
+            log.warning("unreadable checkpoint %s: starting the run afresh", ckpt)
+            return None
+        raise
+    return state if state.get("epoch", 0) <= cfg.profile.epochs else None
 
 
 def _plan(cfg, domain, entry, model, sizes, generator, device) -> dict:

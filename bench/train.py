@@ -7,6 +7,7 @@ import logging
 import math
 import time
 from dataclasses import dataclass, field
+from typing import Callable
 
 import torch
 from tqdm.auto import tqdm
@@ -31,18 +32,37 @@ class TrainingDiverged(RuntimeError):
 class TrainResult:
     history: list[dict[str, float]] = field(default_factory=list)  # one row per epoch
     seconds: float = 0.0
+    final_state: dict | None = None                                # training_state() at the end
 
 
 def train(model: LatentModel, data: Dataset, *, epochs: int, batch_size: int, lr: float,
           weight_decay: float, device: torch.device, generator: torch.Generator,
-          progress: bool = True) -> TrainResult:
-    """Adam on the mean loss over shuffled mini-batches; returns per-epoch mean loss terms."""
+          progress: bool = True, checkpoint_every: int = 0,
+          save_state: Callable[[dict], None] | None = None,
+          resume: dict | None = None) -> TrainResult:
+    """Adam on the mean loss over shuffled mini-batches; returns per-epoch mean loss terms.
+
+    Every `checkpoint_every` epochs (0: never) `save_state` gets the full training state: model,
+    optimizer, the data-order generator's and torch's global RNG states (the reparameterization
+    noise), the history and the elapsed time. Passing that state back as `resume` continues the
+    run exactly where it stopped: on the CPU the result is bit-identical to an uninterrupted run.
+    """
     opt = torch.optim.Adam(model.parameters(), lr=lr, weight_decay=weight_decay)
     n = len(data)
     result = TrainResult()
-    start = time.perf_counter()
+    first_epoch, elapsed_before = 0, 0.0
+    if resume is not None:
+        model.load_state_dict(resume["model"])
+        opt.load_state_dict(resume["optimizer"])
+        generator.set_state(resume["generator"])
+        torch.set_rng_state(resume["torch_rng"])
+        result.history = [dict(row) for row in resume["history"]]
+        first_epoch, elapsed_before = int(resume["epoch"]), float(resume["seconds"])
+        log.info("resuming training at epoch %d/%d", first_epoch, epochs)
+    start = time.perf_counter() - elapsed_before
     model.train()
-    bar = tqdm(range(epochs), desc="train", unit="epoch", disable=None if progress else True, leave=False)
+    bar = tqdm(range(first_epoch, epochs), desc="train", unit="epoch", initial=first_epoch,
+               total=epochs, disable=None if progress else True, leave=False)
     for epoch in bar:
         model.begin_epoch(epoch, epochs)
         order = torch.randperm(n, generator=generator)
@@ -66,9 +86,19 @@ def train(model: LatentModel, data: Dataset, *, epochs: int, batch_size: int, lr
         bar.set_postfix(loss=f"{row['loss']:.2f}")
         if bar.disable and (epoch + 1) % max(1, epochs // 10) == 0:
             log.info("epoch %d/%d loss %.3f", epoch + 1, epochs, row["loss"])
+        if save_state is not None and checkpoint_every > 0 and (epoch + 1) % checkpoint_every == 0:
+            save_state(training_state(model, opt, generator, result.history, epoch + 1, row["seconds"]))
     result.seconds = time.perf_counter() - start
+    result.final_state = training_state(model, opt, generator, result.history, epochs, result.seconds)
     model.eval()
     return result
+
+
+def training_state(model, opt, generator, history, epoch: int, seconds: float) -> dict:
+    """Everything needed to continue training; loadable with torch.load(weights_only=True)."""
+    return {"model": model.state_dict(), "optimizer": opt.state_dict(),
+            "generator": generator.get_state(), "torch_rng": torch.get_rng_state(),
+            "history": [dict(r) for r in history], "epoch": int(epoch), "seconds": float(seconds)}
 
 
 def history_csv(history: list[dict[str, float]]) -> str:

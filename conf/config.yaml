@@ -15,6 +15,8 @@ threads: 0          # torch threads per run; 0: all cores
 results_dir: results
 progress: true
 overwrite: false    # true: redo a run that is already done
+checkpoint_every: 10   # epochs between training checkpoints; a killed run resumes from the last
+bad_checkpoint: error  # an unreadable checkpoint: error (name the file) | restart (start afresh)
 
 hydra:
   output_subdir: null          # the run directory holds the resolved config; no .hydra/ copies
