@@ -3,12 +3,22 @@ PY ?= python3
 PIP ?= $(PY) -m pip
 EGL_PKGS := libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1 libgl1
 export MUJOCO_GL ?= egl
+# the paper's tables: PROFILE=paper is the faithful reproduction (20 seeds, 500 epochs: days on
+# 2 CPUs), quick the same grid with 5 seeds and 100 epochs, smoke a seconds-long check
+PROFILE ?= paper
+JOBS ?=                      # parallel runs (joblib); empty: one per core
+SWEEP_ARGS ?=                # more overrides, e.g. hydra/launcher=slurm device=cuda
+TABLES := table1 table2 table3 table4
 
-.PHONY: help install egl test smoke
+.PHONY: help install egl test smoke tables $(TABLES)
 help:
 	@echo "make install   set up: EGL libraries (apt, if missing), CPU torch 2.13.0 (if no torch), rce-bench[dev]"
 	@echo "make test      the test suite (pytest)"
 	@echo "make smoke     one tiny end-to-end run per model on planar"
+	@echo "make table1    the paper's Table 1 (planar): sweep, then results/tables/table1.{md,csv,tex}"
+	@echo "               (table2 pendulum, table3 cartpole, table4 arm; 'make tables': all four)"
+	@echo "               PROFILE=paper (default, days on 2 CPUs) | quick (5 seeds, fewer epochs) | smoke"
+	@echo "               JOBS=N parallel runs; SWEEP_ARGS='hydra/launcher=slurm ...' for a cluster"
 
 install: egl
 	@$(PY) -c "import torch" 2>/dev/null || $(PIP) install torch==2.13.0
@@ -28,3 +38,16 @@ test:
 
 smoke:
 	for m in rce e2c oracle random; do rce-bench run model=$$m env=planar profile=smoke || exit 1; done
+
+# Each table: the grid's size and time estimate, the sweep (resumable: rerun to finish a killed
+# one), then the table from whatever runs exist, even when some runs failed.
+$(TABLES):
+	@status=0; \
+	rce-bench sweep experiment=$@ profile=$(PROFILE) $(if $(strip $(JOBS)),hydra.launcher.n_jobs=$(strip $(JOBS))) $(SWEEP_ARGS) || status=$$?; \
+	if [ $$status -ne 2 ]; then rce-bench table $@ profile=$(PROFILE) $(if $(findstring results_dir=,$(SWEEP_ARGS)),$(filter results_dir=%,$(SWEEP_ARGS))); fi; \
+	exit $$status
+
+# all four: first every grid's size and estimate, then the sweeps one after another
+tables:
+	@for t in $(TABLES); do rce-bench sweep --dry-run experiment=$$t profile=$(PROFILE) $(SWEEP_ARGS) || exit $$?; done
+	@status=0; for t in $(TABLES); do $(MAKE) --no-print-directory $$t || status=1; done; exit $$status

@@ -1,8 +1,16 @@
 """The `rce-bench` command line.
 
-    rce-bench run [KEY=VALUE ...]        one run (model, env, noise, seed, profile, ...)
-    rce-bench run --multirun KEY=A,B ... a sweep through Hydra's launcher
-    rce-bench list                        the models, envs and profiles there are
+    rce-bench run [KEY=VALUE ...]          one run (model, env, noise, seed, profile, ...)
+    rce-bench run --multirun KEY=A,B ...   a sweep through Hydra's launcher
+    rce-bench sweep experiment=table1 [profile=quick] [--dry-run] [KEY=VALUE ...]
+                                           one of the paper's tables as a sweep: the grid's size
+                                           and time estimate, then the runs, with progress
+    rce-bench table table1 [profile=quick] [results_dir=...]
+                                           the table from whatever runs exist (results/tables/)
+    rce-bench record RUN_DIR               regenerate a run's recording.rrd and latent_map.png
+    rce-bench view RUN_DIR                 open a run's recording in the rerun viewer
+    rce-bench figure3 ENV                  results/figures/figure3_ENV.png from the runs there are
+    rce-bench list                         the models, envs, profiles and experiments there are
 
 Bad input (an unknown name, a wrong type, an invalid value, an unwritable folder) ends with a
 one-paragraph message and exit code 2, before anything is written to results/.
@@ -15,7 +23,7 @@ import sys
 from pathlib import Path
 
 CONF_DIR = Path(__file__).resolve().parent.parent / "conf"
-GROUPS = ("model", "env", "profile")
+GROUPS = ("model", "env", "profile", "experiment")
 USAGE = __doc__.split("\n\n")[1]
 
 
@@ -25,6 +33,28 @@ class UsageError(Exception):
 
 def group_options(group: str) -> list[str]:
     return sorted(p.stem for p in (CONF_DIR / group).glob("*.yaml"))
+
+
+def override_key(item: str) -> str:
+    return item.partition("=")[0].lstrip("+~")
+
+
+def experiment_overrides(overrides: list[str]) -> list[str]:
+    """`experiment=NAME` as Hydra needs it: `+experiment=NAME` while conf/config.yaml's defaults
+    list names no experiment group (either spelling works on our command line)."""
+    if _defaults_list_experiment():
+        return list(overrides)
+    return [f"+{item}" if item.startswith("experiment=") else item for item in overrides]
+
+
+def _defaults_list_experiment() -> bool:
+    from omegaconf import OmegaConf
+
+    for entry in OmegaConf.load(CONF_DIR / "config.yaml").get("defaults", []):
+        # `- experiment: null` or `- optional experiment: ...`
+        if OmegaConf.is_dict(entry) and any(str(k).split()[-1] == "experiment" for k in entry):
+            return True
+    return False
 
 
 def check_group_overrides(overrides: list[str]) -> None:
@@ -38,8 +68,9 @@ def check_group_overrides(overrides: list[str]) -> None:
                     raise UsageError(f"unknown {key} {choice!r}; valid: {', '.join(group_options(key))}")
 
 
-def compose(overrides: list[str]):
-    """The run's config: conf/config.yaml + overrides, validated against the typed schema."""
+def compose(overrides: list[str], hydra_node: bool = False):
+    """The run's config: conf/config.yaml + overrides, validated against the typed schema
+    (with `hydra_node`, also the hydra node: sweeper params, launcher)."""
     from hydra import compose as hydra_compose
     from hydra import initialize_config_dir
     from hydra.errors import HydraException
@@ -47,11 +78,13 @@ def compose(overrides: list[str]):
 
     from bench.config import register_configs
 
+    overrides = experiment_overrides(overrides)
     check_group_overrides(overrides)
     register_configs()
     try:
         with initialize_config_dir(config_dir=str(CONF_DIR), version_base=None):
-            return hydra_compose(config_name="config", overrides=overrides)
+            return hydra_compose(config_name="config", overrides=overrides,
+                                 return_hydra_config=hydra_node)
     except (HydraException, OmegaConfBaseException) as err:
         raise UsageError(_one_paragraph(err)) from None
 
@@ -76,7 +109,7 @@ def cmd_run(args: list[str]) -> int:
     multirun = any(a in ("-m", "--multirun") for a in args)
     overrides = [a for a in args if a not in ("-m", "--multirun")]
     if multirun:
-        return _hydra_main(overrides)
+        return _multirun(overrides)
     cfg = compose(overrides)
     from bench.registry import UnknownNameError
     from bench.runner import execute, run_dir
@@ -100,27 +133,104 @@ def summary_line(m: dict, where) -> str:
             f"train={m['train_seconds']:.1f}s plan={m['plan_seconds']:.1f}s -> {where}")
 
 
-def _hydra_main(overrides: list[str]) -> int:
+def _multirun(overrides: list[str]) -> int:
     """A sweep: Hydra's multirun with the configured launcher (joblib, submitit, ...)."""
-    import hydra
+    from bench import sweep
 
-    from bench.config import register_configs
-
+    overrides = experiment_overrides(overrides)
     check_group_overrides(overrides)
-    register_configs()
-
-    @hydra.main(config_path=str(CONF_DIR), config_name="config", version_base=None)
-    def task(cfg) -> float:
-        from bench.runner import execute
-
-        os.environ.setdefault("MUJOCO_GL", "egl")
-        _setup_logging()
-        metrics = execute(cfg)
-        return metrics.get("plan_loss")
-
-    sys.argv = [sys.argv[0], "--multirun", *overrides]
-    task()
+    sweep.launch(overrides)
     return 0
+
+
+def cmd_sweep(args: list[str]) -> int:
+    """An experiment's grid: its size and time estimate, then the runs with progress."""
+    from hydra.errors import HydraException
+
+    from bench import sweep
+    from bench.config import ConfigError, validate
+
+    dry_run = "--dry-run" in args
+    overrides = experiment_overrides([a for a in args if a != "--dry-run"])
+    if not any(override_key(o) == "experiment" for o in overrides):
+        raise UsageError("a sweep needs an experiment: rce-bench sweep experiment=NAME "
+                         f"[profile=...]; valid: {', '.join(group_options('experiment'))}")
+    try:
+        cfg = compose(sweep.fixed_overrides(overrides), hydra_node=True)
+    except (HydraException, ValueError) as err:   # the override grammar's errors
+        raise UsageError(_one_paragraph(err)) from None
+    try:
+        validate(cfg)
+        plan = sweep.plan(cfg, overrides)
+    except (ConfigError, ValueError) as err:
+        raise UsageError(_one_paragraph(err)) from None
+    _check_grid(plan)
+    if plan.conflicts:
+        example = plan.conflicts[0].path(plan.results_dir)
+        other = (sweep.read_metrics(example) or {}).get("profile")
+        raise UsageError(
+            f"{sweep.plural(len(plan.conflicts), 'run')} of this grid finished with another profile "
+            f"(e.g. {example}: profile {other}), and a run directory holds one run; move them away, "
+            f"pass results_dir=PATH for this profile's runs, or overwrite=true to redo them")
+    print(plan.describe(), flush=True)
+    if plan.profile == "paper" and plan.todo:
+        quick = [o for o in overrides if override_key(o) != "profile"] + ["profile=quick"]
+        fast = sweep.plan(compose(sweep.fixed_overrides(quick), hydra_node=True), quick)
+        print(f"for a fast approximation: profile=quick (make {plan.name} PROFILE=quick): the same "
+              f"grid with {sweep.profile_seeds('quick')} seeds and fewer epochs, {len(fast.todo)} "
+              f"runs, about {sweep.format_duration(fast.estimate_seconds())}", flush=True)
+    if dry_run:
+        return 0
+    return sweep.run(plan, overrides)
+
+
+def _check_grid(plan) -> None:
+    """The swept values a single override check cannot see (noise=0,-1 ...), before any run."""
+    for run in plan.runs:
+        for key, value, valid in (("model", run.model, group_options("model")),
+                                  ("env", run.env, group_options("env"))):
+            if value not in valid:
+                raise UsageError(f"unknown {key} {value!r}; valid: {', '.join(valid)}")
+        if run.noise < 0 or run.seed < 0:
+            raise UsageError(f"invalid value in the grid: noise={run.noise:g} seed={run.seed}; "
+                             f"valid: noise a float >= 0, seed an integer >= 0")
+
+
+def cmd_table(args: list[str]) -> int:
+    """Rebuild tables from the runs there are: results/tables/<name>.{md,csv,tex}, runs.csv."""
+    from bench import tables
+
+    names = [a for a in args if "=" not in a]
+    overrides = [a for a in args if "=" in a]
+    valid = group_options("experiment")
+    if not names:
+        raise UsageError(f"which table? rce-bench table NAME [profile=...]; valid: {', '.join(valid)}")
+    for name in names:
+        if name not in valid:
+            raise UsageError(f"unknown table {name!r}; valid: {', '.join(valid)}")
+    for name in names:
+        spec, results_dir = _table_spec(name, overrides)
+        result = tables.build(spec, results_dir)
+        print(result.markdown)
+        print(result.summary_line(), flush=True)
+    return 0
+
+
+def _table_spec(name: str, overrides: list[str]):
+    """The table's spec; without profile=..., the profile of the runs there are (if just one)."""
+    from bench import tables
+
+    base = [f"experiment={name}", *overrides]
+    cfg = compose(base)
+    if not any(override_key(o) == "profile" for o in overrides):
+        found = tables.profiles_found(tables.TableSpec.from_config(cfg), cfg.results_dir)
+        if len(found) > 1:
+            counts = ", ".join(f"{p} ({n} run{'' if n == 1 else 's'})" for p, n in found.items())
+            raise UsageError(f"runs of several profiles exist for {name}: {counts}; choose one "
+                             f"with profile=NAME")
+        if found and next(iter(found)) != cfg.profile.name:
+            cfg = compose([*base, f"profile={next(iter(found))}"])
+    return tables.TableSpec.from_config(cfg), cfg.results_dir
 
 
 def cmd_list(args: list[str]) -> int:
@@ -129,10 +239,40 @@ def cmd_list(args: list[str]) -> int:
     return 0
 
 
-COMMANDS = {"run": cmd_run, "list": cmd_list}
+def cmd_record(args: list[str]) -> int:
+    from bench.recording import cmd_record as record
+
+    return record(args)
 
 
-def _setup_logging() -> None:
+def cmd_view(args: list[str]) -> int:
+    from bench.recording import cmd_view as view
+
+    return view(args)
+
+
+def cmd_figure(args: list[str]) -> int:
+    """rce-bench figure3 ENV [results_dir=PATH]: the paper's Figure 3 from the runs that exist."""
+    from pathlib import Path as _Path
+
+    from bench.figures import figure3
+
+    envs = [a for a in args if "=" not in a]
+    opts = dict(a.split("=", 1) for a in args if "=" in a)
+    if len(envs) != 1 or set(opts) - {"results_dir"}:
+        raise UsageError(f"usage: rce-bench figure3 ENV [results_dir=PATH]; ENV one of: "
+                         f"{', '.join(group_options('env'))}")
+    if envs[0] not in group_options("env"):
+        raise UsageError(f"unknown env {envs[0]!r}; valid: {', '.join(group_options('env'))}")
+    print(figure3(_Path(opts.get("results_dir", "results")), envs[0]))
+    return 0
+
+
+COMMANDS = {"run": cmd_run, "sweep": cmd_sweep, "table": cmd_table, "record": cmd_record,
+            "view": cmd_view, "figure3": cmd_figure, "list": cmd_list}
+
+
+def setup_logging() -> None:
     logging.basicConfig(level=logging.INFO, format="%(message)s", force=True)
     logging.getLogger("OpenGL").setLevel(logging.WARNING)  # "No OpenGL_accelerate module" noise
 
@@ -146,7 +286,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"commands: {', '.join(COMMANDS)}")
         return 0 if args else 2
     command = COMMANDS.get(args[0])
-    _setup_logging()
+    setup_logging()
     try:
         if command is None:
             raise UsageError(f"unknown command {args[0]!r}; valid: {', '.join(COMMANDS)}")

@@ -18,9 +18,19 @@ class ConfigError(ValueError):
 
 @dataclass
 class NetConfig:
+    """Encoder/decoder layers (rce/networks.py). mlp: the hidden sizes only. conv: the encoder
+    is conv_channels (with conv_strides) then the dense encoder_hidden; the decoder is the
+    dense decoder_hidden, a dense layer to decoder_reshape_channels x (S/2^k)^2 (S the image
+    side, k = len(decoder_channels)), then per entry of decoder_channels a conv and a 2x
+    upsampling, and a last conv to the frame count. Kernels are conv_kernel, padding "same"."""
     kind: str = "mlp"                      # mlp | conv
     encoder_hidden: List[int] = field(default_factory=lambda: [300, 300])
     decoder_hidden: List[int] = field(default_factory=lambda: [300, 300])
+    conv_channels: List[int] = field(default_factory=list)     # conv: encoder conv outputs
+    conv_strides: List[int] = field(default_factory=list)      # conv: one stride per conv
+    conv_kernel: int = 5                                       # conv: square kernel side
+    decoder_channels: List[int] = field(default_factory=list)  # conv: decoder conv outputs
+    decoder_reshape_channels: int = 10                         # conv: channels after reshape
 
 
 @dataclass
@@ -79,11 +89,28 @@ class PlanConfig:
 
 
 @dataclass
+class ExperimentConfig:
+    """One of the paper's tables as a sweep (conf/experiment/table{1..4}.yaml); empty outside one.
+
+    models, references and noise are comma lists in Hydra's sweep syntax, so the experiment's
+    hydra.sweeper.params interpolate them: the grid is written once.
+    """
+    name: str = ""                         # table1 .. table4
+    table: int = 0                         # the paper's table number
+    title: str = ""                        # the paper's caption
+    models: str = ""                       # the compared models: rce,e2c
+    references: str = ""                   # the reference rows: oracle,random
+    noise: str = ""                        # the table's noise levels: 0,1,2,5
+    paper: List[Dict[str, Any]] = field(default_factory=list)   # the paper's rows (bench/tables.py)
+
+
+@dataclass
 class Config:
     model: ModelConfig = field(default_factory=ModelConfig)
     env: EnvConfig = field(default_factory=EnvConfig)
     profile: ProfileConfig = field(default_factory=ProfileConfig)
     plan: PlanConfig = field(default_factory=PlanConfig)
+    experiment: ExperimentConfig = field(default_factory=ExperimentConfig)
     noise: float = 0.0                     # process-noise level (the paper's Sigma column)
     seed: int = 0
     device: str = "cpu"                    # cpu | cuda | auto
@@ -93,6 +120,7 @@ class Config:
     overwrite: bool = False                # redo a run whose metrics.json says status ok
     checkpoint_every: int = 10             # epochs between training checkpoints (0: only the last)
     bad_checkpoint: str = "error"          # an unreadable checkpoint: error | restart
+    record: bool = True                    # write recording.rrd and latent_map.png into the run
 
 
 def register_configs() -> None:

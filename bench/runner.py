@@ -27,6 +27,7 @@ from bench.episodes import run_episodes
 from bench.evaluate import latent_means, linear_r2, prediction_losses
 from bench.io import atomic_write, atomic_write_json, atomic_write_text, check_writable
 from bench.models import MODELS, build_model
+from bench.recording import record_run
 from bench.train import TrainingDiverged, history_csv, train
 
 log = logging.getLogger(__name__)
@@ -86,6 +87,11 @@ def execute(cfg) -> dict:
     if (final / "metrics.json").exists() and not cfg.overwrite:
         metrics = json.loads((final / "metrics.json").read_text())
         if metrics.get("status") == "ok":
+            if _results_key(OmegaConf.load(final / "config.yaml")) != _results_key(cfg):
+                raise ValueError(
+                    f"{final} holds a finished run made with another config (profile "
+                    f"{metrics.get('profile')!r}, this one {cfg.profile.name!r}); pass "
+                    f"overwrite=true to replace it, or results_dir=PATH to keep both")
             log.info("already done: %s (overwrite=true to redo)", final)
             return metrics
     torch.set_num_threads(cfg.threads or os.cpu_count() or 1)
@@ -108,6 +114,7 @@ def execute(cfg) -> dict:
     atomic_write_text(stage / "config.yaml", OmegaConf.to_yaml(cfg, resolve=True))
     generator = torch.Generator().manual_seed(cfg.seed)
     history: list = []
+    test_set = episode = trace = None
     try:
         if entry.learned:
             t0 = time.perf_counter()
@@ -126,13 +133,18 @@ def execute(cfg) -> dict:
             metrics["train_terms"] = {k: v for k, v in history[-1].items()
                                       if k not in ("epoch", "seconds")} if history else {}
             metrics.update(prediction_losses(model, test_set, device))
-            metrics["latent_r2"] = linear_r2(latent_means(model, test_set, device), test_set.s)
+            metrics["latent_r2"] = linear_r2(latent_means(model, test_set, device), torch.as_tensor(
+                domain.regression_features(test_set.s.numpy())))  # (cos, sin) for angles
             save_checkpoint(stage / "checkpoint.pt", result.final_state)
-        metrics.update(_plan(cfg, domain, entry, model, sizes, generator, device))
+        plan_metrics, episode, trace = _plan(cfg, domain, entry, model, sizes, generator, device)
+        metrics.update(plan_metrics)
     except TrainingDiverged as err:
         metrics.update(status="failed", reason=str(err), failed_epoch=err.epoch,
                        last_finite_terms=err.last_terms)
         history = err.history
+    if cfg.record:
+        metrics["files"] = record_run(stage, cfg=cfg, domain=domain, model=model, test_set=test_set,
+                                      episode=episode, trace=trace, history=history)
     atomic_write_text(stage / "train_log.csv", history_csv(history))
     atomic_write_json(stage / "metrics.json", metrics)
     if final.exists():
@@ -183,7 +195,10 @@ def _resume_state(stage: Path, cfg) -> dict | None:
     return state if state.get("epoch", 0) <= cfg.profile.epochs else None
 
 
-def _plan(cfg, domain, entry, model, sizes, generator, device) -> dict:
+def plan_episode(cfg, domain, entry, model, generator, device, progress=None):
+    """The run's planning episodes: (EpisodeResult, the policy's trace). Deterministic given the
+    seed and the generator's state (the iLQR's random initial actions)."""
+    sizes = derived_sizes(cfg)
     rng = np.random.default_rng([cfg.seed, 7])  # the real system's noise and the task draw
     start, goal = domain.start_goal(rng, cfg.plan.episodes)
     policy = entry.make_policy(domain, model, cfg.plan, sizes.mpc_horizon, cfg.profile.ilqr_iters,
@@ -192,12 +207,21 @@ def _plan(cfg, domain, entry, model, sizes, generator, device) -> dict:
     # is faster and much steadier than 2 on a shared 2-core machine)
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
+    try:
+        episode = run_episodes(domain, policy, start, goal, sizes.T, rng, progress=progress)
+    finally:
+        torch.set_num_threads(threads)
+    return episode, getattr(policy, "trace", {"state": [], "plan": []})
+
+
+def _plan(cfg, domain, entry, model, sizes, generator, device):
     t0 = time.perf_counter()
-    with tqdm(total=sizes.T, desc="plan", unit="step", disable=None if cfg.progress else True, leave=False) as bar:
-        ep = run_episodes(domain, policy, start, goal, sizes.T, rng, progress=bar)
-    torch.set_num_threads(threads)
-    return {"plan_loss": float(ep.plan_loss.mean()), "success": float(ep.success.mean()),
-            "plan_seconds": time.perf_counter() - t0,
-            "episodes": {"plan_loss": ep.plan_loss.tolist(), "success": ep.success.tolist(),
-                         "start": start.tolist(), "goal": goal.tolist(),
-                         "final_state": ep.states[-1].tolist()}}
+    with tqdm(total=sizes.T, desc="plan", unit="step", disable=None if cfg.progress else True,
+              leave=False) as bar:
+        ep, trace = plan_episode(cfg, domain, entry, model, generator, device, progress=bar)
+    metrics = {"plan_loss": float(ep.plan_loss.mean()), "success": float(ep.success.mean()),
+               "plan_seconds": time.perf_counter() - t0,
+               "episodes": {"plan_loss": ep.plan_loss.tolist(), "success": ep.success.tolist(),
+                            "start": ep.states[0].tolist(), "goal": ep.goal.tolist(),
+                            "final_state": ep.states[-1].tolist()}}
+    return metrics, ep, trace

@@ -41,11 +41,15 @@ def test_smoke_run_writes_a_complete_run_directory(tmp_path, model):
     again = rce_bench("run", f"model={model}", "env=planar", "noise=2", "seed=3", "profile=smoke",
                       f"results_dir={tmp_path}")
     assert again.returncode == 0 and "already done" in again.stderr
+    # a finished run made with another config is never silently taken for this one
+    other = rce_bench("run", f"model={model}", "env=planar", "noise=2", "seed=3", "profile=smoke",
+                      "profile.epochs=1", f"results_dir={tmp_path}")
+    assert other.returncode == 2 and "made with another config" in other.stderr
 
 
 @pytest.mark.parametrize("args, needle", [
     (["model=foo"], "unknown model 'foo'; valid: e2c, oracle, random, rce"),
-    (["env=mars"], "unknown env 'mars'; valid: planar"),
+    (["env=mars"], "unknown env 'mars'; valid: "),
     (["profile=huge"], "unknown profile 'huge'"),
     (["noise=-1"], "invalid value for noise: -1.0"),
     (["noise=abc"], "could not be converted to Float"),

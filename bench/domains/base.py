@@ -95,6 +95,14 @@ class Domain(abc.ABC):
     def true_linearize(self, s: np.ndarray, u: np.ndarray) -> Linearization:
         """Local linear model of the noise-free true dynamics at (s, u), for the oracle."""
 
+    def regression_features(self, s: np.ndarray) -> np.ndarray:
+        """What `latent_r2` regresses the latent means on: [n, k] features of states s [n, ds].
+
+        The state itself by default; domains with angles give (cos, sin) instead, since an
+        image is a continuous function of those and not of an angle wrapped at +-pi.
+        """
+        return np.asarray(s)
+
     def true_step(self, s: np.ndarray, u: np.ndarray) -> np.ndarray:
         """Noise-free true dynamics (the oracle's model)."""
         return self.step(s, u, rng=None)

@@ -9,6 +9,7 @@ validity test serve the vectorised harness methods and the dm_env returned by `m
 from __future__ import annotations
 
 import collections
+import colorsys
 from typing import Any
 
 import mujoco
@@ -301,6 +302,24 @@ class Planar(Domain):
     def sample_states(self, rng: np.random.Generator, n: int) -> np.ndarray:
         """n states [n, 2] uniform over every free position of the arena (rejection sampling)."""
         return _sample_valid(self.geometry, rng, n, np.array([[0.0, ARENA_SIZE]] * 2))
+
+    # --- the latent map (the paper's Figure 3) --------------------------------------------
+    def map_states(self, n: int = 1024) -> np.ndarray:
+        """The obstacle-free lattice [m, 2] of the latent map: the cell centres of a k x k grid
+        over the arena (k = round(sqrt(n))), row-major, minus every position where the agent would
+        overlap an obstacle or a wall, so m < n (663 of 1024 for the 3 px agent)."""
+        k = max(2, int(round(np.sqrt(n))))
+        centres = (np.arange(k) + 0.5) * (ARENA_SIZE / k)                        # [k]
+        grid = np.stack(np.meshgrid(centres, centres, indexing="ij"), -1).reshape(-1, 2)  # [k*k, 2]
+        return grid[self.valid(grid)]
+
+    def map_colors(self, s: np.ndarray) -> np.ndarray:
+        """RGB [n, 3] in [0, 1] of states s [n, 2]: the row sets the hue (red at the top, through
+        yellow, green and blue to violet at the bottom), the column the brightness (dark at the left)."""
+        s = np.asarray(s, dtype=np.float64).reshape(-1, 2)
+        frac = np.clip(s / ARENA_SIZE, 0.0, 1.0)                                 # [n, 2]
+        hue, value = 0.8 * frac[:, 0], 0.35 + 0.65 * frac[:, 1]  # hue stops short of red again
+        return np.array([colorsys.hsv_to_rgb(h, 0.85, v) for h, v in zip(hue, value)]).reshape(-1, 3)
 
     def step(self, s: np.ndarray, u: np.ndarray, rng: np.random.Generator | None) -> np.ndarray:
         """s' [n, 2] from s [n, 2], u [n, 2]; rng=None is the noise-free (true_step) dynamics.

@@ -12,7 +12,8 @@ net:
 transition: {l1: 100, l2: 5, l3: 100, l5: 20, l6: 20}   # l4 = 4, l7 = 10 derived
 physics:
   action_limit: 3.0        # |u_i| <= 3 px per step (E2C's planar system)
-  agent_size: 3.0          # side of the agent's square, px (SPEC: 2-3; at 2 px, 4 lit pixels of 1600, both models stalled in posterior collapse)
+  agent_size: 2.0          # side of the agent's square, px (SPEC: 2-3). 3 px narrows the free diagonal between
+                           # the obstacles at (20.5, 13.5) and (20.5, 27.5) to |col-row| <= 0.25: the oracle failed 1 of 17
   obstacle_radius: 2.5     # px
   goal_radius: 2.0         # success: within 2 px of the goal (and staying)
   start_box: [[2.0, 6.0], [2.0, 6.0]]      # (row range, col range) near the top-left corner

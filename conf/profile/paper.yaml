@@ -4,5 +4,6 @@ name: paper
 epochs: 500
 batch_size: 32
 lr: 1.0e-3
+weight_decay: 1.0e-3      # L2 on the weights (SPEC: "1e-3 or none"); not ablated here
 ilqr_iters: 10
 seeds: 20

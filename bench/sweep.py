@@ -1,0 +1,404 @@
+"""Sweeps: an experiment's grid (one of the paper's tables) through Hydra's multirun and launcher.
+
+Before it starts, a sweep says how many runs its grid holds, how many are already done and how
+long the rest should take (from the measured times of finished runs of the same profile and env,
+else from the rough figures below); while it runs, a monitor thread prints runs done / total,
+elapsed time and ETA each time a run finishes. The monitor watches the run directories, so it
+works the same for every launcher (joblib processes, submitit_local, SLURM on a shared disk).
+
+A sweep is resumable because runs are: bench.runner.execute skips a run whose metrics.json says
+status ok, and builds each run in `<run dir>.partial/`, renamed only when complete.
+"""
+from __future__ import annotations
+
+import json
+import os
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TextIO
+
+from bench.config import noise_label
+
+CONF_DIR = Path(__file__).resolve().parent.parent / "conf"
+
+# Rough seconds per run, used for a (profile, env, model) until runs of that profile and env have
+# finished here (their measured train + plan + data seconds then replace these). All on this
+# 2-core CPU machine, 2 parallel jobs of 1 torch thread each, while other work shared the cores:
+# - smoke: measured sweeps (make table1..table4 PROFILE=smoke);
+# - quick planar: measured full runs (rce 260 s, e2c 280 s, oracle 22 s);
+# - quick pendulum, cartpole, arm: planar's x the measured ratio of one epoch's training time
+#   (forward + backward + Adam at the quick profile's sizes: x5, x250 and x2300; the conv nets
+#   of cartpole and arm on 80x80 and 128x128 frames are what a GPU is for);
+# - paper: quick x 5 (500 epochs instead of 100); estimates, not measurements.
+LEARNED_SECONDS = {
+    "smoke": {"planar": 1.0, "pendulum": 2.0, "cartpole": 10.0, "arm": 35.0},
+    "quick": {"planar": 270.0, "pendulum": 1400.0, "cartpole": 70000.0, "arm": 620000.0},
+    "paper": {"planar": 1350.0, "pendulum": 7000.0, "cartpole": 350000.0, "arm": 3100000.0},
+}
+# oracle and random on planar (T = 40); other domains x T / 40. paper: 10 iLQR iterations, x 2.
+REFERENCE_SECONDS = {
+    "smoke": {"oracle": 0.5, "random": 0.1},
+    "quick": {"oracle": 25.0, "random": 2.0},
+    "paper": {"oracle": 50.0, "random": 2.0},
+}
+REFERENCE_MODELS = ("oracle", "random")
+PLANAR_T = 40
+STARTUP_SECONDS = 10.0   # a sweep's workers importing torch and mujoco (2-core machine, measured)
+
+
+@dataclass(frozen=True)
+class RunKey:
+    """One run of a grid: where it lives is fixed by these four (bench.runner.run_dir)."""
+    env: str
+    model: str
+    noise: float
+    seed: int
+
+    def path(self, results_dir: str | Path) -> Path:
+        # mirrors bench.runner.run_dir (tests/test_sweep.py checks they agree); importing the
+        # runner would load torch and mujoco into the sweep's parent process for one path
+        return (Path(results_dir) / "runs" / self.env / self.model
+                / f"noise={noise_label(self.noise)}" / f"seed={self.seed}")
+
+
+@dataclass
+class Plan:
+    """A sweep before it starts: its grid, what is already there, and the time the rest needs."""
+    name: str
+    env: str
+    profile: str
+    results_dir: str
+    runs: list[RunKey]
+    done: list[RunKey] = field(default_factory=list)        # status ok, this profile
+    conflicts: list[RunKey] = field(default_factory=list)   # status ok, another profile
+    seconds_per_run: dict[str, float] = field(default_factory=dict)
+    measured: dict[str, int] = field(default_factory=dict)  # model -> finished runs timed
+    parallel: int = 1
+    launcher: str = "basic"
+    device: str = "cpu"
+
+    @property
+    def todo(self) -> list[RunKey]:
+        done = set(self.done)
+        return [r for r in self.runs if r not in done]
+
+    def estimate_seconds(self) -> float:
+        """Wall time of the runs still to do, with `parallel` of them at once."""
+        if not self.todo:
+            return 0.0
+        seconds = [self.seconds_per_run[r.model] for r in self.todo]
+        at_once = max(1, min(self.parallel, len(seconds)))
+        return STARTUP_SECONDS + max(sum(seconds) / at_once, max(seconds))
+
+    def describe(self) -> str:
+        models = sorted({r.model for r in self.runs}, key=[r.model for r in self.runs].index)
+        noises = sorted({r.noise for r in self.runs})
+        seeds = sorted({r.seed for r in self.runs})
+        lines = [f"{self.name} ({self.env}, profile {self.profile}): {len(self.runs)} runs = "
+                 f"{plural(len(models), 'model')} ({', '.join(models)}) x "
+                 f"{plural(len(noises), 'noise level')} ({', '.join(noise_label(n) for n in noises)})"
+                 f" x {plural(len(seeds), 'seed')}; "
+                 f"{len(self.done)} already done, {len(self.todo)} to do"]
+        if self.todo:
+            per_run = ", ".join(
+                f"{m} {format_duration(self.seconds_per_run[m])}"
+                + (f" (measured, {self.measured[m]} runs)" if self.measured.get(m) else " (rough)")
+                for m in models)
+            lines.append(f"estimated time: {format_duration(self.estimate_seconds())} with "
+                         f"{plural(self.parallel, 'parallel job')} "
+                         f"[{self.launcher}]; per run: {per_run}")
+            rough = [m for m in models if not self.measured.get(m)]
+            if rough and self.device != "cpu":
+                lines.append(f"(the rough figures are CPU times; on device={self.device} the "
+                             f"learned runs should take much less)")
+            elif self.estimate_seconds() > 2 * 86400:
+                lines.append("(CPU time: the conv nets of cartpole and arm are for a GPU, "
+                             "device=cuda, or a cluster, hydra/launcher=slurm)")
+        return "\n".join(lines)
+
+
+def plural(n: int, noun: str) -> str:
+    return f"{n} {noun}{'' if n == 1 else 's'}"
+
+
+def format_duration(seconds: float) -> str:
+    seconds = max(0.0, float(seconds))
+    if seconds < 60:
+        return f"{seconds:.0f}s"
+    minutes, s = divmod(int(round(seconds)), 60)
+    hours, m = divmod(minutes, 60)
+    days, h = divmod(hours, 24)
+    if days:
+        return f"{days}d{h:02d}h"
+    if hours:
+        return f"{hours}h{m:02d}m"
+    return f"{m}m{s:02d}s"
+
+
+# --- the grid ------------------------------------------------------------------------------------
+
+def grid(cfg, overrides: list[str]) -> list[RunKey]:
+    """The runs Hydra's basic sweeper will launch: hydra.sweeper.params, then the command line
+    (which wins for a key both set), expanded as the sweeper expands them."""
+    from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    params = [f"{k}={v}" for k, v in cfg.hydra.sweeper.params.items()] if cfg.hydra.sweeper.get(
+        "params") else []
+    parsed = OverridesParser.create().parse_overrides(params + list(overrides))
+    jobs = BasicSweeper.split_arguments(parsed, None)[0]
+    runs = []
+    for job in jobs:
+        values = dict(item.lstrip("+~").split("=", 1) for item in job)
+        runs.append(RunKey(env=values.get("env", cfg.env.name),
+                           model=values.get("model", cfg.model.name),
+                           noise=float(values.get("noise", cfg.noise)),
+                           seed=int(values.get("seed", cfg.seed))))
+    return list(dict.fromkeys(runs))   # the same run twice in a grid is one run
+
+
+def _stamp(run: Path) -> int | None:
+    try:
+        return (run / "metrics.json").stat().st_mtime_ns
+    except OSError:
+        return None
+
+
+def fixed_overrides(overrides: list[str]) -> list[str]:
+    """The overrides that are not sweeps (`seed=0` but not `seed=0,1`): what composes the base
+    config of a sweep."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    parser = OverridesParser.create()
+    return [o for o in overrides if not parser.parse_override(o).is_sweep_override()]
+
+
+def read_metrics(run: Path) -> dict | None:
+    try:
+        return json.loads((run / "metrics.json").read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def plan(cfg, overrides: list[str]) -> Plan:
+    """The sweep of `cfg` (composed with its hydra node) and the command line's overrides."""
+    runs = grid(cfg, overrides)
+    out = Plan(name=cfg.experiment.name or "sweep", env=", ".join(sorted({r.env for r in runs})),
+               profile=cfg.profile.name, results_dir=str(cfg.results_dir), runs=runs)
+    for run in runs:
+        metrics = read_metrics(run.path(cfg.results_dir))
+        if cfg.overwrite or not metrics or metrics.get("status") != "ok":
+            continue   # to do (overwrite=true: the runner redoes every run; failed: it retries)
+        (out.done if metrics.get("profile") == cfg.profile.name else out.conflicts).append(run)
+    out.seconds_per_run, out.measured = per_run_seconds(cfg, runs)
+    out.parallel, out.launcher = parallel_jobs(cfg, len(out.todo))
+    out.device = str(cfg.device)
+    return out
+
+
+def per_run_seconds(cfg, runs: list[RunKey]) -> tuple[dict[str, float], dict[str, int]]:
+    """Seconds per run of each model: the mean measured time (train + plan + data) of finished
+    runs of this profile and env, else of the env's other learned (or reference) models, else
+    the rough figures above (LEARNED_SECONDS, REFERENCE_SECONDS)."""
+    measured: dict[str, list[float]] = {}
+    for env in {r.env for r in runs}:
+        for path in sorted((Path(cfg.results_dir) / "runs" / env).glob("*/noise=*/seed=*")):
+            if path.name.endswith(".partial"):
+                continue
+            m = read_metrics(path)
+            if m and m.get("status") == "ok" and m.get("profile") == cfg.profile.name:
+                seconds = sum(float(m.get(k) or 0.0) for k in
+                              ("train_seconds", "plan_seconds", "data_seconds"))
+                measured.setdefault(m["model"], []).append(seconds)
+    seconds, counts = {}, {}
+    for model in {r.model for r in runs}:
+        kind = [k for k in measured if (k in REFERENCE_MODELS) == (model in REFERENCE_MODELS)]
+        if model in measured:
+            seconds[model] = sum(measured[model]) / len(measured[model])
+            counts[model] = len(measured[model])
+        elif kind:
+            pooled = [s for k in kind for s in measured[k]]
+            seconds[model], counts[model] = sum(pooled) / len(pooled), len(pooled)
+        else:
+            seconds[model], counts[model] = rough_seconds(cfg, model), 0
+    return seconds, counts
+
+
+def rough_seconds(cfg, model: str) -> float:
+    profile = cfg.profile.name if cfg.profile.name in LEARNED_SECONDS else "quick"
+    if model in REFERENCE_MODELS:
+        T = cfg.profile.T if cfg.profile.T is not None else cfg.env.T
+        base = REFERENCE_SECONDS[profile]
+        scale = 1.0 if cfg.env.name == "planar" else max(1.0, T / PLANAR_T)
+        return base.get(model, base["oracle"]) * scale
+    by_env = LEARNED_SECONDS[profile]
+    return by_env.get(cfg.env.name, max(by_env.values()))
+
+
+def parallel_jobs(cfg, todo: int) -> tuple[int, str]:
+    """How many runs the configured launcher runs at once (for the estimate)."""
+    target = cfg.hydra.launcher.get("_target_", "")
+    if "Joblib" in target:
+        from joblib import cpu_count
+
+        n = int(cfg.hydra.launcher.n_jobs)
+        cores = cpu_count()
+        return (cores + 1 + n if n < 0 else n) or 1, "joblib"
+    if "Slurm" in target:
+        at_once = max(1, min(todo, int(cfg.hydra.launcher.array_parallelism)))
+        return at_once, "slurm, if the queue allows"
+    if "Local" in target:  # submitit_local starts every job at once; the cores share them
+        from joblib import cpu_count
+
+        return max(1, min(todo, cpu_count())), "submitit_local"
+    return 1, "basic (one run at a time)"
+
+
+def profile_seeds(name: str) -> int:
+    """The `seeds` of conf/profile/<name>.yaml (for the estimate of another profile)."""
+    from omegaconf import OmegaConf
+
+    return int(OmegaConf.load(CONF_DIR / "profile" / f"{name}.yaml").get("seeds", 20))
+
+
+# --- progress ------------------------------------------------------------------------------------
+
+class Progress(threading.Thread):
+    """Prints `runs done / total, elapsed, ETA` when a run of the sweep finishes (and at least
+    every `heartbeat` seconds), by watching the grid's run directories for metrics.json."""
+
+    def __init__(self, sweep: Plan, stream: TextIO | None = None, interval: float = 1.0,
+                 heartbeat: float = 300.0):
+        super().__init__(name="sweep-progress", daemon=True)
+        self.sweep, self.stream = sweep, stream or sys.stdout
+        self.interval, self.heartbeat = interval, heartbeat
+        self.stop_event = threading.Event()
+        self.start_time = time.monotonic()
+        self.before = set(sweep.done)
+        self.finished: dict[RunKey, str] = {r: "ok" for r in sweep.done}
+        # a run to do is finished when its metrics.json is new: an older one (a failed run that
+        # is being retried, a run redone with overwrite=true) does not count
+        self.initial = {r: _stamp(r.path(sweep.results_dir)) for r in sweep.todo}
+        self.first_done: float | None = None    # when this sweep's first run finished
+        self.last_done: float | None = None
+
+    def poll(self) -> bool:
+        """Look for newly finished runs; True if there were any."""
+        new = False
+        for run, initial in self.initial.items():
+            if run in self.finished:
+                continue
+            path = run.path(self.sweep.results_dir)
+            stamp = _stamp(path)
+            if stamp is not None and stamp != initial:
+                metrics = read_metrics(path) or {}
+                self.finished[run] = metrics.get("status", "?")
+                new = True
+        if new:
+            self.last_done = time.monotonic()
+            self.first_done = self.first_done or self.last_done
+        return new
+
+    def line(self) -> str:
+        elapsed = time.monotonic() - self.start_time
+        total, done = len(self.sweep.runs), len(self.finished)
+        now = done - len(self.before)
+        failed = sum(1 for s in self.finished.values() if s != "ok")
+        remaining = total - done
+        if remaining == 0:
+            eta = "0s"
+        elif now >= 2 and self.last_done > self.first_done:
+            # the pace since the first run of this sweep finished (start-up excluded)
+            eta = format_duration((self.last_done - self.first_done) / (now - 1) * remaining)
+        else:
+            estimate = self.sweep.estimate_seconds() * remaining / max(1, len(self.sweep.todo))
+            eta = format_duration(max(0.0, estimate - (0.0 if now else elapsed))) + " (estimate)"
+        return (f"[{self.sweep.name}] {done}/{total} runs done"
+                + (f" ({len(self.before)} before this sweep)" if self.before else "")
+                + (f", {failed} failed" if failed else "")
+                + f", elapsed {format_duration(elapsed)}, ETA {eta}")
+
+    def run(self) -> None:
+        last = time.monotonic()
+        while not self.stop_event.wait(self.interval):
+            if self.poll() or time.monotonic() - last >= self.heartbeat:
+                print(self.line(), file=self.stream, flush=True)
+                last = time.monotonic()
+
+    def stop(self) -> None:
+        self.stop_event.set()
+        self.join()
+        self.poll()
+
+
+# --- running -------------------------------------------------------------------------------------
+
+def task(cfg) -> float | None:
+    """One job of a sweep, in a launcher's worker (a joblib process, a submitit job). Module-level
+    so that launchers pickle it by reference."""
+    # headless rendering; the CLI sets it at start and workers inherit it, but a submitit job on
+    # a cluster node starts from the scheduler's environment
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    from bench.cli import setup_logging, summary_line
+    from bench.runner import execute, run_dir
+
+    setup_logging()
+    if cfg.threads == 0 and os.environ.get("SLURM_CPUS_PER_TASK"):
+        cfg.threads = int(os.environ["SLURM_CPUS_PER_TASK"])   # os.cpu_count() is the node's
+    metrics = execute(cfg)
+    print(summary_line(metrics, run_dir(cfg)), flush=True)
+    return metrics.get("plan_loss")
+
+
+def launch(overrides: list[str]) -> None:
+    """Hydra's multirun over `overrides` with the configured sweeper and launcher."""
+    import hydra
+
+    from bench.config import register_configs
+
+    register_configs()
+    main = hydra.main(config_path=str(CONF_DIR), config_name="config", version_base=None)(task)
+    argv = sys.argv
+    sys.argv = [argv[0], "--multirun", *overrides]
+    try:
+        main()
+    finally:
+        sys.argv = argv
+
+
+def run(sweep: Plan, overrides: list[str], stream: TextIO | None = None) -> int:
+    """Launch the sweep with a progress monitor; 0 if every run of the grid finished with status ok."""
+    import logging
+
+    stream = stream or sys.stdout
+    # the launchers log every job's overrides: the progress lines and the runs' summaries say it
+    for name in ("hydra", "hydra_plugins"):
+        logging.getLogger(name).setLevel(logging.WARNING)
+    monitor = Progress(sweep, stream)
+    monitor.start()
+    error = None
+    try:
+        launch(overrides)
+    except SystemExit as exit_:   # hydra.main reports a failed job, then exits
+        error = exit_.code
+    finally:
+        monitor.stop()
+    print(f"[{sweep.name}] finished: {len(monitor.finished)}/{len(sweep.runs)} runs done in "
+          f"{format_duration(time.monotonic() - monitor.start_time)}", file=stream, flush=True)
+    failed = [r for r, s in monitor.finished.items() if s != "ok"]
+    missing = [r for r in sweep.runs if r not in monitor.finished]
+    if failed:
+        print(f"[{sweep.name}] {len(failed)} runs failed (status failed; a rerun retries them): "
+              + ", ".join(_short(r) for r in failed[:10]), file=stream, flush=True)
+    if missing:
+        print(f"[{sweep.name}] {len(missing)} runs did not finish (see the errors above; a rerun "
+              f"does only what is missing): " + ", ".join(_short(r) for r in missing[:10]),
+              file=stream, flush=True)
+    return 0 if not failed and not missing and not error else 1
+
+
+def _short(run: RunKey) -> str:
+    return f"{run.model}/noise={noise_label(run.noise)}/seed={run.seed}"

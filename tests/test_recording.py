@@ -1,0 +1,234 @@
+"""Recordings and latent-map PNGs: what record_run writes, read back through rerun's chunk reader,
+`rce-bench record` on a finished smoke run (no training), the view command and figure3."""
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is imported (by bench or directly)
+
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from PIL import Image
+
+from bench.cli import UsageError, compose
+from bench.config import derived_sizes
+from bench.data import load_or_generate
+from bench.domains import build_domain
+from bench.episodes import run_episodes
+from bench.figures import CELL_INCHES, DPI, FIGURE3_MODELS, figure3
+from bench.models import build_model
+from bench.policies import LatentMPCPolicy, OracleMPCPolicy
+from bench.recording import (IMAGE_STRIP, LATENT_MAP_FILE, PNG_DPI, PNG_INCHES, RECORDING_FILE,
+                             Projection, cmd_record, cmd_view, map_colors, map_states,
+                             record_run, rerun_command, rerun_env)
+from omegaconf import OmegaConf
+
+SMOKE = ["model=rce", "env=planar", "profile=smoke"]
+HISTORY = [{"epoch": 0, "loss": 3.0, "bce_next": 2.0, "nll_z": 1.0, "seconds": 0.1},
+           {"epoch": 1, "loss": 2.0, "bce_next": 1.5, "nll_z": 0.5, "seconds": 0.2}]
+PNG_PX = int(PNG_INCHES * PNG_DPI)
+
+
+def rrd_contents(path: Path) -> dict[str, dict]:
+    """entity path -> rows (over all chunks), whether static, the timelines, and the components
+    of its last row (arrow values as Python lists)."""
+    from rerun.chunk import RrdReader
+
+    out: dict[str, dict] = {}
+    for chunk in RrdReader(path).stream():
+        entry = out.setdefault(chunk.entity_path, {"rows": 0, "static": chunk.is_static,
+                                                   "timelines": set(), "last": {}})
+        entry["rows"] += chunk.num_rows
+        entry["timelines"].update(chunk.timeline_names)
+        batch = chunk.to_record_batch()
+        for name in batch.schema.names:
+            if ":" in name:  # "Archetype:component" columns; skip row ids and time columns
+                entry["last"][name.split(":", 1)[1]] = batch.column(name)[batch.num_rows - 1].as_py()
+    return out
+
+
+def verify(path: Path, tmp: Path) -> subprocess.CompletedProcess:
+    """`rerun rrd verify`, with rerun's config and data folders in tmp to see what it writes."""
+    env = {**rerun_env(), "HOME": str(tmp), "XDG_CONFIG_HOME": str(tmp / "config"),
+           "XDG_DATA_HOME": str(tmp / "data")}
+    return subprocess.run(rerun_command("rrd", "verify", str(path)), capture_output=True,
+                          text=True, env=env, timeout=60)
+
+
+@pytest.fixture(scope="module")
+def smoke(tmp_path_factory):
+    """A tiny untrained RCE model, its test set and one planning episode, all in-process."""
+    root = tmp_path_factory.mktemp("inproc")
+    cfg = compose([*SMOKE, f"results_dir={root}"])
+    domain = build_domain("planar", OmegaConf.to_container(cfg.env.physics), 0.0)
+    torch.manual_seed(0)
+    model = build_model(cfg, domain, torch.device("cpu")).eval()
+    test_set = load_or_generate(domain, 16, 0, "test", None)
+    sizes = derived_sizes(cfg)
+    rng = np.random.default_rng(0)
+    start, goal = domain.start_goal(rng, 1)
+    policy = LatentMPCPolicy(domain, model, cfg.plan, sizes.mpc_horizon, cfg.profile.ilqr_iters,
+                             torch.Generator().manual_seed(0), torch.device("cpu"))
+    episode = run_episodes(domain, policy, start, goal, sizes.T, rng)
+    return dict(root=root, cfg=cfg, domain=domain, model=model, test_set=test_set, sizes=sizes,
+                episode=episode, trace=policy.trace)
+
+
+@pytest.fixture(scope="module")
+def finished_run(tmp_path_factory):
+    """A real smoke run through the command line (it writes no recording yet: record does)."""
+    root = tmp_path_factory.mktemp("results")
+    out = subprocess.run([sys.executable, "-m", "bench.cli", "run", *SMOKE, f"results_dir={root}",
+                          "progress=false"], capture_output=True, text=True, timeout=300,
+                         env={**os.environ, "MUJOCO_GL": "egl"})
+    assert out.returncode == 0, out.stderr
+    return root / "runs" / "planar" / "rce" / "noise=0" / "seed=0"
+
+
+def assert_png(path: Path, size: tuple[int, int]) -> None:
+    with Image.open(path) as img:
+        img.verify()
+    with Image.open(path) as img:
+        assert img.format == "PNG" and img.size == size
+        assert len(np.unique(np.asarray(img.convert("L")))) > 10  # something is drawn
+
+
+def test_record_run_writes_a_recording_rerun_verifies_with_the_expected_contents(smoke, tmp_path):
+    out = tmp_path / "run"
+    out.mkdir()
+    files = record_run(out, cfg=smoke["cfg"], domain=smoke["domain"], model=smoke["model"],
+                       test_set=smoke["test_set"], episode=smoke["episode"], trace=smoke["trace"],
+                       history=HISTORY)
+    assert files == {"recording": RECORDING_FILE, "latent_map": LATENT_MAP_FILE}
+    assert sorted(p.name for p in out.iterdir()) == sorted(files.values())  # no temp files left
+
+    checked = verify(out / RECORDING_FILE, tmp_path)
+    assert checked.returncode == 0, checked.stderr
+    # analytics off: the rerun CLI wrote no config or usage data of its own
+    assert not any((tmp_path / d).exists() for d in ("config", "data", ".config", ".local"))
+
+    got = rrd_contents(out / RECORDING_FILE)
+    T, H = smoke["sizes"].T, smoke["sizes"].mpc_horizon
+    expected = {"/map/states", "/map/start", "/map/goal", "/map/executed", "/map/planned",
+                "/map/agent", "/state/states", "/state/executed", "/state/agent",
+                "/episode/observation", "/episode/reconstruction", "/info",
+                *(f"/images/{k}" for k in ("input", "reconstruction", "next", "prediction")),
+                *(f"/train/{k}" for k in ("loss", "bce_next", "nll_z"))}
+    assert expected <= set(got)
+    n_map = len(map_states(smoke["domain"]))
+    assert n_map == len(smoke["domain"].map_states()) > 500
+    assert got["/map/states"]["static"] and len(got["/map/states"]["last"]["positions"]) == n_map
+    assert len(got["/map/states"]["last"]["colors"]) == n_map
+    assert len(got["/state/states"]["last"]["positions"]) == n_map
+    # the executed strip grows one point per step, the planned one is the H+1 plan of each step
+    assert got["/map/executed"]["rows"] == T + 1 and "step" in got["/map/executed"]["timelines"]
+    assert len(got["/map/executed"]["last"]["strips"][0]) == T + 1
+    assert got["/map/planned"]["rows"] == T  # one plan per step; none from the final state
+    assert len(smoke["trace"]["plan"]) == T and smoke["trace"]["plan"][0].shape[0] == H + 1
+    assert got["/train/loss"]["timelines"] >= {"epoch"}
+    assert got["/train/loss"]["rows"] == len(HISTORY) + 1  # + the static series name
+    assert not {"log_time", "log_tick"} & got["/map/executed"]["timelines"]
+    strip = got["/images/input"]["last"]["format"][0]
+    assert (strip["width"], strip["height"]) == (IMAGE_STRIP * 41 - 1, 40)
+    assert_png(out / LATENT_MAP_FILE, (PNG_PX, PNG_PX))
+
+
+def test_non_learned_methods_record_the_true_state_map_and_trajectory(smoke, tmp_path):
+    cfg = compose(["model=oracle", "env=planar", "profile=smoke", f"results_dir={tmp_path}"])
+    domain, sizes = smoke["domain"], smoke["sizes"]
+    rng = np.random.default_rng(1)
+    start, goal = domain.start_goal(rng, 1)
+    policy = OracleMPCPolicy(domain, None, cfg.plan, sizes.mpc_horizon, 1,
+                             torch.Generator().manual_seed(0), torch.device("cpu"))
+    episode = run_episodes(domain, policy, start, goal, sizes.T, rng)
+    record_run(tmp_path, cfg=cfg, domain=domain, model=None, test_set=None, episode=episode,
+               trace=policy.trace, history=[])
+    got = rrd_contents(tmp_path / RECORDING_FILE)
+    assert {"/map/states", "/map/executed", "/map/planned", "/map/goal", "/info"} <= set(got)
+    assert not any(k.startswith(("/images", "/train", "/state/", "/episode/reconstruction"))
+                   for k in got)
+    np.testing.assert_allclose(got["/map/states"]["last"]["positions"], map_states(domain),
+                               rtol=1e-6)
+    np.testing.assert_allclose(got["/map/executed"]["last"]["strips"][0], episode.states[:, 0],
+                               rtol=1e-6)
+    assert_png(tmp_path / LATENT_MAP_FILE, (PNG_PX, PNG_PX))
+
+
+def test_record_regenerates_a_finished_run_without_training(finished_run, capsys, tmp_path):
+    ckpt, log = finished_run / "checkpoint.pt", finished_run / "train_log.csv"
+    before = (ckpt.stat().st_mtime_ns, ckpt.read_bytes(), log.read_bytes())
+    assert cmd_record([str(finished_run)]) == 0
+    printed = capsys.readouterr().out
+    assert "as in the run" in printed          # the same episode: same seed, same iLQR draws
+    assert before == (ckpt.stat().st_mtime_ns, ckpt.read_bytes(), log.read_bytes())
+    assert verify(finished_run / RECORDING_FILE, tmp_path).returncode == 0
+    first = rrd_contents(finished_run / RECORDING_FILE)
+    epochs = len(log.read_text().splitlines()) - 1
+    assert first["/train/loss"]["rows"] == epochs + 1
+    assert_png(finished_run / LATENT_MAP_FILE, (PNG_PX, PNG_PX))
+
+    assert cmd_record([str(finished_run)]) == 0    # again: the same contents
+    again = rrd_contents(finished_run / RECORDING_FILE)
+    assert set(again) == set(first)
+    for entity in ("/map/states", "/map/executed", "/state/executed", "/train/loss"):
+        assert again[entity]["rows"] == first[entity]["rows"]
+        assert again[entity]["last"] == first[entity]["last"]
+
+
+def test_record_and_view_reject_what_is_not_a_finished_run(finished_run, tmp_path, monkeypatch,
+                                                           capsys):
+    with pytest.raises(UsageError, match="not a run directory"):
+        cmd_record([str(tmp_path)])
+    with pytest.raises(UsageError, match="run directory"):
+        cmd_record([])
+    broken = tmp_path / "runs" / "planar" / "rce" / "noise=0" / "seed=0"
+    shutil.copytree(finished_run, broken)
+    (broken / "checkpoint.pt").write_bytes(b"not a checkpoint")
+    with pytest.raises(UsageError, match="unreadable"):
+        cmd_record([str(broken)])
+    (broken / "checkpoint.pt").unlink()
+    with pytest.raises(UsageError, match="no checkpoint.pt"):
+        cmd_record([str(broken)])
+    with pytest.raises(UsageError, match="not a run directory or a .rrd"):
+        cmd_view([str(tmp_path / "nowhere")])
+
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    (broken / RECORDING_FILE).write_bytes(b"")
+    assert cmd_view([str(broken)]) == 0
+    assert f"rerun {broken / RECORDING_FILE}" in capsys.readouterr().out
+
+
+def test_figure3_draws_the_runs_that_exist_and_marks_the_rest_missing(finished_run, tmp_path):
+    root = finished_run.parents[4]
+    out = figure3(root, "planar", out=tmp_path / "figure3_planar.png")
+    n_cols = 1   # only noise 0 ran; e2c has no run: its cell says "missing"
+    size = ((CELL_INCHES * n_cols + 0.6) * DPI, (CELL_INCHES * len(FIGURE3_MODELS) + 0.5) * DPI)
+    with Image.open(out) as img:
+        assert img.format == "PNG" and np.allclose(img.size, size, atol=1)
+    assert figure3(root, "planar") == root / "figures" / "figure3_planar.png"
+
+
+def test_projection_is_the_identity_up_to_3_dims_and_pca_beyond():
+    z2 = np.random.default_rng(0).normal(size=(50, 2))
+    np.testing.assert_array_equal(Projection.fit(z2)(z2), z2)
+    z6 = np.random.default_rng(1).normal(size=(200, 6)) * np.array([5, 4, 3, 0.1, 0.1, 0.1])
+    proj = Projection.fit(z6)
+    assert proj.is_pca and proj.dims == 3 and proj(z6).shape == (200, 3) and proj.explained > 0.99
+    assert Projection.fit(z6[:, :1])(z6[:, :1]).shape == (200, 2)  # n_z = 1 drawn on a line
+
+
+def test_domains_without_a_map_of_their_own_get_a_fixed_draw_coloured_by_two_coordinates():
+    class Plain:  # only the Domain interface: no map_states / map_colors
+        def sample_states(self, rng, n):
+            return rng.uniform(-np.pi, np.pi, size=(n, 2))
+
+    s = map_states(Plain(), 64)
+    np.testing.assert_array_equal(s, map_states(Plain(), 64))   # the same map for every run
+    colors = map_colors(Plain(), s)
+    assert colors.shape == (64, 3) and colors.min() >= 0 and colors.max() <= 1
+    assert len(np.unique(colors.round(3), axis=0)) > 32

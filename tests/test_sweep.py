@@ -1,0 +1,133 @@
+"""Sweeps through the real CLI: joblib and submitit_local launchers, a kill midway and a rerun."""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from bench import sweep
+from bench.cli import compose, main
+
+ROOT = Path(__file__).resolve().parents[1]
+# a tiny table-1 grid: 3 models x 2 noise levels x the smoke profile's 2 seeds
+GRID = ["experiment=table1", "profile=smoke", "model=rce,oracle,random", "noise=0,1"]
+N_RUNS = 12
+
+
+def sweep_command(results_dir, *extra):
+    return [sys.executable, "-m", "bench.cli", "sweep", *GRID, f"results_dir={results_dir}", *extra]
+
+
+def cli_env():
+    # no MUJOCO_GL: the CLI sets it at start, and the launcher's workers must inherit it
+    return {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
+
+
+def finished_runs(results_dir) -> dict[Path, int]:
+    """metrics.json of complete run directories -> its mtime (never a *.partial folder's)."""
+    runs = Path(results_dir) / "runs"
+    return {p.parent: p.stat().st_mtime_ns for p in runs.glob("*/*/noise=*/seed=*/metrics.json")
+            if not p.parent.name.endswith(".partial")}
+
+
+def test_grid_size_and_estimate_follow_the_experiment_and_profile(tmp_path):
+    def planned(*overrides):
+        overrides = [*overrides, f"results_dir={tmp_path}"]
+        return sweep.plan(compose(sweep.fixed_overrides(overrides), hydra_node=True), overrides)
+
+    smoke = planned("experiment=table1", "profile=smoke")
+    assert len(smoke.runs) == 4 * 4 * 2 and {r.seed for r in smoke.runs} == {0, 1}
+    assert {r.model for r in smoke.runs} == {"rce", "e2c", "oracle", "random"}
+    assert {r.noise for r in smoke.runs} == {0.0, 1.0, 2.0, 5.0} and smoke.launcher == "joblib"
+    assert len(planned("experiment=table1", "profile=quick").runs) == 4 * 4 * 5
+    paper = planned("experiment=table1", "profile=paper")
+    assert len(paper.runs) == 4 * 4 * 20 and paper.estimate_seconds() > 3600
+    assert "320 runs" in paper.describe() and "(rough)" in paper.describe()
+    # the command line narrows the grid (it wins over hydra.sweeper.params)
+    narrow = planned("experiment=table1", "profile=smoke", "model=rce", "noise=0,5", "seed=1")
+    assert sorted((r.model, r.noise, r.seed) for r in narrow.runs) == [("rce", 0.0, 1), ("rce", 5.0, 1)]
+    # the SLURM launcher config composes (cpus_per_task follows threads)
+    slurm = compose(["experiment=table1", "hydra/launcher=slurm"], hydra_node=True)
+    assert slurm.hydra.launcher.cpus_per_task == 1 and "Slurm" in slurm.hydra.launcher._target_
+
+
+def test_run_key_path_is_the_runners_run_dir(tmp_path):
+    from bench.runner import run_dir
+
+    cfg = compose(["experiment=table1", "model=e2c", "noise=2", "seed=3", f"results_dir={tmp_path}"])
+    assert sweep.RunKey("planar", "e2c", 2.0, 3).path(tmp_path) == run_dir(cfg)
+
+
+def test_sweep_refuses_a_grid_holding_runs_of_another_profile(tmp_path, capsys):
+    run = sweep.RunKey("planar", "rce", 0.0, 0).path(tmp_path)
+    run.mkdir(parents=True)
+    (run / "metrics.json").write_text(json.dumps({"status": "ok", "profile": "smoke"}))
+    args = ["sweep", "experiment=table1", "profile=quick", "--dry-run", f"results_dir={tmp_path}"]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert "1 run of this grid finished with another profile" in err and "profile smoke" in err
+    assert main(["sweep", "profile=quick"]) == 2
+    assert "a sweep needs an experiment" in capsys.readouterr().err
+
+
+def test_joblib_sweep_killed_midway_and_rerun_completes_without_duplicates(tmp_path, capsys):
+    log = (tmp_path / "first.log").open("w")
+    first = subprocess.Popen(sweep_command(tmp_path, "hydra.launcher.n_jobs=2"), cwd=ROOT,
+                             env=cli_env(), stdout=log, stderr=subprocess.STDOUT,
+                             start_new_session=True)
+    deadline = time.monotonic() + 120
+    while len(finished_runs(tmp_path)) < 2 and first.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    os.killpg(first.pid, signal.SIGKILL)   # the CLI and its joblib workers: one process group
+    first.wait()
+    for _ in range(100):                     # the workers are gone too
+        try:
+            os.killpg(first.pid, 0)
+            time.sleep(0.05)
+        except ProcessLookupError:
+            break
+    else:
+        pytest.fail("processes of the killed sweep survive")
+    before = finished_runs(tmp_path)
+    assert 0 < len(before) < N_RUNS, (tmp_path / "first.log").read_text()[-3000:]
+    for run in before:
+        assert json.loads((run / "metrics.json").read_text())["status"] == "ok"
+
+    # a table of the killed sweep counts only complete runs (never a *.partial folder)
+    assert main(["table", "table1", "profile=smoke", f"results_dir={tmp_path}"]) == 0
+    assert f"{len(before)}/32 runs finished" in capsys.readouterr().out
+
+    # the rerun: joblib with one job runs in the CLI's process (no workers to start: faster)
+    again = subprocess.run(sweep_command(tmp_path, "hydra.launcher.n_jobs=1"), cwd=ROOT,
+                           env=cli_env(), capture_output=True, text=True, timeout=240)
+    assert again.returncode == 0, again.stdout[-2000:] + again.stderr[-3000:]
+    assert f"{len(before)} already done, {N_RUNS - len(before)} to do" in again.stdout
+    assert f"finished: {N_RUNS}/{N_RUNS} runs done" in again.stdout
+    after = finished_runs(tmp_path)
+    assert len(after) == N_RUNS                                      # none lost, none twice
+    assert all(after[run] == stamp for run, stamp in before.items())  # finished runs not redone
+    assert not list((tmp_path / "runs").rglob("*.partial"))
+    keys = set()
+    for run in after:
+        m = json.loads((run / "metrics.json").read_text())
+        assert m["status"] == "ok" and m["profile"] == "smoke"
+        assert run == sweep.RunKey(m["env"], m["model"], m["noise"], m["seed"]).path(tmp_path)
+        keys.add((m["model"], m["noise"], m["seed"]))
+    assert keys == {(m, n, s) for m in ("rce", "oracle", "random") for n in (0.0, 1.0) for s in (0, 1)}
+
+
+def test_submitit_local_sweep_runs_the_grid(tmp_path):
+    out = subprocess.run(
+        [sys.executable, "-m", "bench.cli", "sweep", "experiment=table1", "profile=smoke",
+         "model=oracle,random", "noise=0", "seed=0", "hydra/launcher=submitit_local",
+         f"results_dir={tmp_path}"], cwd=ROOT, env=cli_env(), capture_output=True, text=True,
+        timeout=240)
+    assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-3000:]
+    assert "finished: 2/2 runs done" in out.stdout
+    runs = finished_runs(tmp_path)
+    assert sorted(p.parent.parent.name for p in runs) == ["oracle", "random"]
+    assert list((tmp_path / "sweeps" / "table1" / ".submitit").glob("*/*_result.pkl"))
