@@ -41,13 +41,16 @@ def linear_r2(z: torch.Tensor, s: torch.Tensor) -> float:
     """R^2 of the least-squares affine map z -> s, averaged uniformly over the state coordinates.
 
     1 - SS_res / SS_tot per coordinate: how much of the true state a linear read-out of the
-    latent means explains (1: the embedding keeps the state up to an affine map).
+    latent means explains (1: the embedding keeps the state up to an affine map). Solved by the
+    normal equations of the centred data (an LU solve of [n_z, n_z]), which is bit-reproducible,
+    unlike LAPACK's pivoting least squares.
     """
     z = z.double()
     s = s.double()
-    design = torch.cat([z, torch.ones(len(z), 1, dtype=z.dtype)], 1)    # [N, n_z + 1]
-    coef = torch.linalg.lstsq(design, s).solution
-    resid = s - design @ coef
-    ss_res = (resid**2).sum(0)
-    ss_tot = ((s - s.mean(0)) ** 2).sum(0).clamp_min(1e-12)
+    zc, sc = z - z.mean(0), s - s.mean(0)
+    gram = zc.T @ zc                                                     # [n_z, n_z]
+    ridge = 1e-12 * float(gram.diagonal().sum()) + 1e-300
+    coef = torch.linalg.solve(gram + ridge * torch.eye(len(gram), dtype=gram.dtype), zc.T @ sc)
+    ss_res = ((sc - zc @ coef) ** 2).sum(0)
+    ss_tot = (sc**2).sum(0).clamp_min(1e-12)
     return float((1.0 - ss_res / ss_tot).mean())
