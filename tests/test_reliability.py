@@ -80,3 +80,91 @@ def test_diverging_loss_fails_the_run_with_its_reason(tmp_path):
     again = rce_bench("run", "model=e2c", "profile=smoke", "profile.lr=1e8", "profile.epochs=5",
                       "progress=false", f"results_dir={tmp_path}")
     assert "already done" not in again.stderr
+
+
+def test_same_config_and_seed_give_identical_data_logs_and_metrics(tmp_path):
+    args = ["model=e2c", "profile=smoke", "progress=false", "seed=4", "noise=1"]
+    for name in ("a", "b"):
+        out = rce_bench("run", *args, f"results_dir={tmp_path / name}")
+        assert out.returncode == 0, out.stderr
+    run = ("runs", "planar", "e2c", "noise=1", "seed=4")
+    ma, mb = (json.loads((tmp_path / n).joinpath(*run, "metrics.json").read_text()) for n in "ab")
+    drop = ("train_seconds", "plan_seconds", "data_seconds", "files", "versions")
+    assert {k: v for k, v in ma.items() if k not in drop} == {k: v for k, v in mb.items() if k not in drop}
+    assert _log_without_time(tmp_path.joinpath("a", *run, "train_log.csv")) == \
+        _log_without_time(tmp_path.joinpath("b", *run, "train_log.csv"))
+    cache_a = sorted((tmp_path / "a" / "cache" / "planar").glob("*.npz"))
+    cache_b = sorted((tmp_path / "b" / "cache" / "planar").glob("*.npz"))
+    assert [p.name for p in cache_a] == [p.name for p in cache_b]
+    assert all(a.read_bytes() == b.read_bytes() for a, b in zip(cache_a, cache_b))
+
+
+def test_a_checkpoint_holding_code_is_refused(tmp_path):
+    """weights_only loading: a checkpoint that would unpickle an arbitrary object is an error."""
+    import torch
+
+    from bench.runner import CheckpointError, load_checkpoint
+
+    path = tmp_path / "checkpoint.pt"
+    torch.save({"model": {}, "payload": Exploit()}, path)
+    try:
+        load_checkpoint(path)
+    except CheckpointError as err:
+        assert "checkpoint.pt" in str(err) and "unreadable" in str(err)
+    else:
+        raise AssertionError("a checkpoint with a pickled object was loaded")
+
+
+class Exploit:
+    def __reduce__(self):
+        return (print, ("this must never run",))
+
+
+def test_atomic_write_keeps_the_old_file_when_writing_fails(tmp_path):
+    from bench.io import atomic_write, atomic_write_text
+
+    target = tmp_path / "metrics.json"
+    atomic_write_text(target, "old, complete\n")
+
+    def half_then_crash(tmp):
+        tmp.write_text("new, half")
+        raise OSError("disk full")
+
+    try:
+        atomic_write(target, half_then_crash)
+    except OSError:
+        pass
+    assert target.read_text() == "old, complete\n"
+    assert [p.name for p in tmp_path.iterdir()] == ["metrics.json"]  # no temp file left behind
+
+
+def test_a_nearly_full_disk_fails_before_training(tmp_path, monkeypatch):
+    import shutil
+    from collections import namedtuple
+
+    from bench.cli import compose
+    from bench.runner import preflight
+
+    usage = namedtuple("usage", "total used free")
+    monkeypatch.setattr(shutil, "disk_usage", lambda path: usage(10**9, 10**9 - 10**6, 10**6))
+    cfg = compose(["model=rce", "profile=smoke", f"results_dir={tmp_path}"])
+    try:
+        preflight(cfg)
+    except OSError as err:
+        assert "MiB free" in str(err)
+    else:
+        raise AssertionError("a full disk was not noticed")
+    assert not (tmp_path / "runs").exists()
+
+
+def test_cuda_without_a_gpu_and_bad_horizons_are_rejected_at_start(tmp_path):
+    import torch
+
+    for args, needle in ((["profile.T=0"], "profile.T"), (["env.mpc_horizon=0"], "env.mpc_horizon"),
+                         (["checkpoint_every=-1"], "checkpoint_every")):
+        out = rce_bench("run", "profile=smoke", *args, f"results_dir={tmp_path}")
+        assert out.returncode == 2 and needle in out.stderr, out.stderr
+    if not torch.cuda.is_available():
+        out = rce_bench("run", "profile=smoke", "device=cuda", f"results_dir={tmp_path}")
+        assert out.returncode == 2 and "no CUDA GPU" in out.stderr
+    assert not (tmp_path / "runs").exists()
