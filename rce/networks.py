@@ -1,8 +1,9 @@
 """Encoder/decoder builders shared by every model, sized from the domain's config.
 
 Encoder: diagonal Gaussian q(z|x) = N(mu(x), diag exp(logvar(x))). Decoder: Bernoulli logits.
-The architectures are the paper's appendix ("Implementation"); `width_scale` shrinks hidden
-layers for smoke runs.
+The architectures are the paper's appendix ("Implementation"): MLPs (planar, pendulum) or conv
+stacks (cartpole, arm), laid out by the env config's `net` section; `width_scale` shrinks hidden
+layers and conv channels for smoke runs.
 """
 from __future__ import annotations
 
@@ -10,6 +11,9 @@ from typing import Callable, Sequence
 
 import torch
 from torch import Tensor, nn
+
+
+KINDS = ("mlp", "conv")
 
 
 def scaled(width: int, width_scale: float) -> int:
@@ -48,7 +52,82 @@ class BernoulliDecoder(nn.Module):
         self.obs_shape = tuple(obs_shape)
 
     def forward(self, z: Tensor) -> Tensor:
-        return self.body(z).view(-1, *self.obs_shape)
+        return self.body(z).reshape(-1, *self.obs_shape)
+
+
+def _same_conv(c_in: int, c_out: int, kernel: int, stride: int = 1) -> nn.Conv2d:
+    """A conv with "same"-style padding: an S x S input gives ceil(S / stride) x ceil(S / stride)
+    for an odd kernel (exactly S / stride for the even image sides used here)."""
+    if kernel % 2 != 1:
+        raise ValueError(f"conv_kernel must be odd for 'same' padding, got {kernel}")
+    return nn.Conv2d(c_in, c_out, kernel, stride=stride, padding=kernel // 2)
+
+
+class ChannelsLast(nn.Module):
+    """Images to the channels-last memory layout (same shape): oneDNN's CPU convolutions with
+    the few channels of smoke-size nets run ~3x faster in it (measured at 128 x 128, 4 channels)."""
+
+    def forward(self, x: Tensor) -> Tensor:
+        return x.contiguous(memory_format=torch.channels_last)
+
+
+class Unflatten(nn.Module):
+    """[B, C * S * S] -> [B, C, S, S]."""
+
+    def __init__(self, channels: int, side: int):
+        super().__init__()
+        self.shape = (channels, side, side)
+
+    def forward(self, h: Tensor) -> Tensor:
+        return h.view(-1, *self.shape)
+
+
+def conv_encoder_body(net_cfg, obs_shape: Sequence[int], d_out: int, width_scale: float = 1.0) -> nn.Sequential:
+    """The appendix's convolutional encoder: x [B, C, S, S] -> [B, d_out].
+
+    conv_channels[i] filters of conv_kernel^2 with stride conv_strides[i], ReLU after each;
+    flatten; dense encoder_hidden with ReLU; a linear output layer (cartpole: conv 32 s1,
+    32 s2, 32 s2, 10 s2 - 200 - 16).
+    """
+    c_in, side = int(obs_shape[0]), int(obs_shape[-1])
+    channels = [scaled(c, width_scale) for c in net_cfg.conv_channels]
+    strides = [int(s) for s in net_cfg.conv_strides]
+    if not channels or len(strides) != len(channels):
+        raise ValueError(f"conv nets need conv_channels and one stride each, got "
+                         f"{list(net_cfg.conv_channels)} and {list(net_cfg.conv_strides)}")
+    layers: list[nn.Module] = [ChannelsLast()]
+    for c_out, stride in zip(channels, strides):
+        layers += [_same_conv(c_in, c_out, int(net_cfg.conv_kernel), stride), nn.ReLU()]
+        c_in, side = c_out, -(-side // stride)                          # ceil(side / stride)
+    hidden = [scaled(h, width_scale) for h in net_cfg.encoder_hidden]
+    return nn.Sequential(*layers, nn.Flatten(), mlp([c_in * side * side, *hidden, d_out]))
+
+
+def conv_decoder_body(net_cfg, obs_shape: Sequence[int], n_z: int, width_scale: float = 1.0) -> nn.Sequential:
+    """The appendix's convolutional decoder: z [B, n_z] -> logits [B, C, S, S].
+
+    Dense decoder_hidden (ReLU), a dense layer to decoder_reshape_channels x s0 x s0 with
+    s0 = S / 2^k (k = len(decoder_channels); cartpole: 10 x 10 x 10 = the appendix's 1000
+    units, arm: 10 x 16 x 16 = 2560), reshaped to an image; then per decoder_channels entry a
+    stride-1 conv (ReLU) and a 2x nearest upsampling; a last stride-1 conv to C frames.
+    """
+    n_frames, side = int(obs_shape[0]), int(obs_shape[-1])
+    channels = [scaled(c, width_scale) for c in net_cfg.decoder_channels]
+    factor = 2 ** len(channels)
+    if side % factor:
+        raise ValueError(f"image side {side} is not divisible by 2^{len(channels)} = {factor} "
+                         f"(one 2x upsampling per decoder_channels entry)")
+    side0 = side // factor
+    c_in = scaled(int(net_cfg.decoder_reshape_channels), width_scale)
+    hidden = [scaled(h, width_scale) for h in net_cfg.decoder_hidden]
+    layers: list[nn.Module] = [mlp([n_z, *hidden, c_in * side0 * side0]), nn.ReLU(),
+                               Unflatten(c_in, side0), ChannelsLast()]
+    kernel = int(net_cfg.conv_kernel)
+    for c_out in channels:
+        layers += [_same_conv(c_in, c_out, kernel), nn.ReLU(), nn.Upsample(scale_factor=2)]
+        c_in = c_out
+    layers.append(_same_conv(c_in, n_frames, kernel))
+    return nn.Sequential(*layers)
 
 
 def build_encoder(net_cfg, obs_shape: Sequence[int], n_z: int, width_scale: float = 1.0) -> GaussianEncoder:
@@ -57,7 +136,9 @@ def build_encoder(net_cfg, obs_shape: Sequence[int], n_z: int, width_scale: floa
         d_in = int(torch.tensor(obs_shape).prod())
         hidden = [scaled(h, width_scale) for h in net_cfg.encoder_hidden]
         return GaussianEncoder(nn.Sequential(nn.Flatten(), mlp([d_in, *hidden, 2 * n_z])), n_z)
-    raise ValueError(f"unknown network kind {net_cfg.kind!r}; valid: mlp")
+    if net_cfg.kind == "conv":
+        return GaussianEncoder(conv_encoder_body(net_cfg, obs_shape, 2 * n_z, width_scale), n_z)
+    raise ValueError(f"unknown network kind {net_cfg.kind!r}; valid: {', '.join(KINDS)}")
 
 
 def build_decoder(net_cfg, obs_shape: Sequence[int], n_z: int, width_scale: float = 1.0) -> BernoulliDecoder:
@@ -66,7 +147,9 @@ def build_decoder(net_cfg, obs_shape: Sequence[int], n_z: int, width_scale: floa
         d_out = int(torch.tensor(obs_shape).prod())
         hidden = [scaled(h, width_scale) for h in net_cfg.decoder_hidden]
         return BernoulliDecoder(mlp([n_z, *hidden, d_out]), obs_shape)
-    raise ValueError(f"unknown network kind {net_cfg.kind!r}; valid: mlp")
+    if net_cfg.kind == "conv":
+        return BernoulliDecoder(conv_decoder_body(net_cfg, obs_shape, n_z, width_scale), obs_shape)
+    raise ValueError(f"unknown network kind {net_cfg.kind!r}; valid: {', '.join(KINDS)}")
 
 
 def split_linear_params(out: Tensor, n_z: int, n_u: int) -> tuple[Tensor, Tensor, Tensor, Tensor]:

@@ -1,0 +1,162 @@
+"""The three-link planar robot arm (the paper's section 4.4, table 4): reach a goal configuration.
+
+Physics: our MJCF (the paper's arm is not published): three capsule links in the horizontal
+plane (no gravity torque), hinge joints with damping and range limits, a torque motor on each,
+and a visible end effector. State s = (q1, q2, q3, q1_dot, q2_dot, q3_dot) (joint angles
+relative to the parent link, rad); action = the three torques (N m). Observation: two 128x128
+frames seen from above.
+"""
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from bench.domains.base import DOMAINS
+from bench.domains.mujoco_domain import QUALITY, MujocoDomain
+
+IMAGE_SIZE = 128
+
+DEFAULT_PARAMS: dict[str, Any] = {
+    "link_lengths": [0.35, 0.3, 0.25],   # m; reach 0.9 m
+    "link_masses": [1.0, 0.7, 0.4],      # kg, uniform capsules
+    "link_radius": 0.035,                # m (about 4.5 px wide)
+    "effector_radius": 0.06,             # m, the drawn end effector (massless)
+    "joint_range": 2.5,                  # |q_i| <= 2.5 rad (joint limits)
+    "damping": 0.5,                      # N m s / rad on every joint
+    "timestep": 0.01,                    # s, physics step
+    "action_limit": 1.0,                 # |torque_i| <= 1 N m
+    "action_repeat": 5,                  # 5 x 0.01 s = 0.05 s per control step
+    "state_box": [[-2.4, 2.4]] * 3 + [[-2.0, 2.0]] * 3,
+    "task_box": [[-2.0, 2.0]] * 3,       # start and goal configurations (at rest)
+    "min_start_goal_distance": 0.3,      # m between start and goal end effectors
+    "goal_radius": 0.08,                 # success: end effector within 8 cm of the goal's
+    "noise_unit": [0.005, 0.005, 0.005, 0.02, 0.02, 0.02],
+    "cost_q": [1.0, 1.0, 1.0, 0.01, 0.01, 0.01],
+    "cost_r": 0.1,
+    "view_half": 1.0,                    # the view is [-1, 1]^2 m about the shoulder
+    "episode_steps": 100,                # dm_env time limit, control steps
+}
+
+_GREYS = ("0.55", "0.7", "0.85")  # link shades, base to tip (the effector is white)
+
+
+def arm_mjcf(params: dict) -> str:
+    """The arm's MJCF. World frame: x, y horizontal, z up; the shoulder at the origin; all
+    joints turn about +z; q = 0 is the straight arm along +x. The camera looks down -z with
+    image right = +x and image up = +y, orthographic over [-view_half, view_half]^2.
+
+    No geom collides (contype/conaffinity 0): links pass over each other like a planar
+    linkage; each link sits 1 cm above its parent, so overlaps draw in a fixed order. Flat
+    rendering as in the suite domains: headlight ambient 1 only, no shadows, no multisampling,
+    coarse tessellation (QUALITY).
+    """
+    lengths = [float(v) for v in params["link_lengths"]]
+    masses = [float(v) for v in params["link_masses"]]
+    r = float(params["link_radius"])
+    rng = float(params["joint_range"])
+    damping = float(params["damping"])
+    limit = float(params["action_limit"])
+    half = float(params["view_half"])
+    names = ("shoulder", "elbow", "wrist")
+
+    def link(i: int) -> str:
+        pos = "0 0 0" if i == 0 else f"{lengths[i - 1]} 0 0.01"
+        inner = link(i + 1) if i + 1 < 3 else (
+            f'<geom name="effector" type="sphere" pos="{lengths[i]} 0 0.01" '
+            f'size="{float(params["effector_radius"])}" mass="0" rgba="1 1 1 1"/>\n'
+            f'<site name="effector" pos="{lengths[i]} 0 0"/>')
+        return (f'<body name="link{i + 1}" pos="{pos}">\n'
+                f'<joint name="{names[i]}" type="hinge" axis="0 0 1" limited="true" '
+                f'range="{-rng} {rng}" damping="{damping}"/>\n'
+                f'<geom name="link{i + 1}" type="capsule" fromto="0 0 0 {lengths[i]} 0 0" '
+                f'size="{r}" mass="{masses[i]}" rgba="{_GREYS[i]} {_GREYS[i]} {_GREYS[i]} 1"/>\n'
+                f'{inner}\n</body>')
+
+    motors = "\n".join(
+        f'<motor name="{n}" joint="{n}" gear="1" ctrllimited="true" ctrlrange="{-limit} {limit}"/>'
+        for n in names)
+    return f"""<mujoco model="three-link arm">
+<compiler angle="radian"/>
+<option timestep="{float(params['timestep'])}" gravity="0 0 0">
+  <flag contact="disable"/>
+</option>
+<visual>
+  <global offwidth="{IMAGE_SIZE}" offheight="{IMAGE_SIZE}"/>
+  <quality {" ".join(f'{k}="{v}"' for k, v in QUALITY.items())}/>
+  <headlight ambient="1 1 1" diffuse="0 0 0" specular="0 0 0" active="1"/>
+</visual>
+<default>
+  <geom contype="0" conaffinity="0"/>
+</default>
+<worldbody>
+<camera name="view" mode="fixed" projection="orthographic" fovy="{2 * half}" pos="0 0 2"
+        xyaxes="1 0 0 0 1 0"/>
+{link(0)}
+</worldbody>
+<actuator>
+{motors}
+</actuator>
+</mujoco>
+"""
+
+
+@DOMAINS.add("arm", "table4")
+class Arm(MujocoDomain):
+    """Reach a random goal configuration from a random start with a three-link arm.
+
+    Planning loss (Eq. 9): Q = diag(cost_q) on the state (joint angles and velocities) about
+    the goal configuration at rest, R = cost_r I. Success: the end effector within goal_radius
+    of the goal configuration's end effector, reached within T and held to T.
+    """
+
+    name = "arm"
+    state_dim = 6
+    action_dim = 3
+    n_frames = 2
+    image_size = IMAGE_SIZE
+    DEFAULTS = DEFAULT_PARAMS
+
+    @staticmethod
+    def mjcf(params: dict) -> str:
+        return arm_mjcf(params)
+
+    def effector(self, s: np.ndarray) -> np.ndarray:
+        """End-effector positions [n, 2] (x, y in m) of states s [n, 6] (planar kinematics)."""
+        s = np.asarray(s, dtype=np.float64).reshape(-1, 6)
+        angles = np.cumsum(s[:, :3], axis=1)                               # [n, 3] absolute
+        lengths = np.asarray(self.params["link_lengths"], dtype=np.float64)
+        return np.stack([(lengths * np.cos(angles)).sum(1), (lengths * np.sin(angles)).sum(1)], 1)
+
+    def sample_states(self, rng, n: int) -> np.ndarray:
+        """n states [n, 6] uniform over state_box (angles just inside the joint limits,
+        |q_dot| <= 2 rad/s, about the top speed under the torque limit: 1 N m / 0.5 damping)."""
+        return self._box_uniform(rng, n, self.params["state_box"])
+
+    def start_goal(self, rng, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """Start and goal configurations uniform in task_box, at rest, redrawn until their end
+        effectors are at least min_start_goal_distance apart (no episode starts solved)."""
+        start, goal = np.empty((0, 6)), np.empty((0, 6))
+        box = np.asarray(self.params["task_box"], dtype=np.float64)
+        min_dist = float(self.params["min_start_goal_distance"])
+        for _ in range(1000):
+            if len(start) >= n:
+                break
+            m = max(2 * (n - len(start)), 8)
+            a = np.concatenate([self._box_uniform(rng, m, box), np.zeros((m, 3))], 1)
+            b = np.concatenate([self._box_uniform(rng, m, box), np.zeros((m, 3))], 1)
+            keep = np.linalg.norm(self.effector(a) - self.effector(b), axis=1) >= min_dist
+            start, goal = np.concatenate([start, a[keep]]), np.concatenate([goal, b[keep]])
+        if len(start) < n:
+            raise RuntimeError("min_start_goal_distance is (almost) never met in task_box")
+        return start[:n], goal[:n]
+
+    def in_goal(self, s: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        """Boolean [n]: ||effector(s) - effector(goal)|| <= goal_radius."""
+        dist = np.linalg.norm(self.effector(s) - self.effector(goal), axis=1)
+        return dist <= float(self.params["goal_radius"])
+
+    def regression_features(self, s: np.ndarray) -> np.ndarray:
+        """(cos q_i, sin q_i, q_dot_i): what an image shows of each joint, and the velocities."""
+        s = np.asarray(s).reshape(-1, 6)
+        return np.concatenate([np.cos(s[:, :3]), np.sin(s[:, :3]), s[:, 3:]], axis=1)

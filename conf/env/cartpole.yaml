@@ -1,0 +1,32 @@
+# Cart-pole balancing (SPEC section 2; the paper's appendix, "Cart-pole Balancing"): keep the
+# pole up while the cart stays on its rail; dm_control suite `cartpole` (bench/domains/cartpole.py).
+name: cartpole
+n_z: 8                 # the appendix's latent size
+n_train: 15000         # the appendix's training-set size
+n_test: 1000           # held-out split (same generator, another seed)
+T: 100                 # the appendix's planning horizon (5 s at 0.05 s per step)
+mpc_horizon: 20        # iLQR look-ahead per real step: 1 s, ~4 time constants of the falling pole
+net:
+  kind: conv           # the appendix's: conv 32x5x5 s1, 32 s2, 32 s2, 10 s2 - 200 - 16 / 200 - 1000 - conv+upsampling x3 - conv 2
+  conv_channels: [32, 32, 32, 10]
+  conv_strides: [1, 2, 2, 2]          # 80 -> 80 -> 40 -> 20 -> 10: 10 x 10 x 10 = 1000 features
+  conv_kernel: 5
+  encoder_hidden: [200]               # dense after the convs, then 2 n_z = 16
+  decoder_hidden: [200]               # then the dense 1000 = 10 channels x 10 x 10 (derived from the image side)
+  decoder_channels: [32, 32, 32]      # conv 5x5 + 2x upsampling each: 10 -> 20 -> 40 -> 80, then conv to 2 frames
+  decoder_reshape_channels: 10
+transition: {l1: 300, l2: 10, l3: 300, l5: 40, l6: 40}   # the appendix's; l4 = 16, l7 = 32 derived
+physics:
+  action_limit: 1.0        # |ctrl| <= 1 = |force| <= 10 N (the suite's ctrlrange and gear)
+  action_repeat: 5         # 5 suite steps of 0.01 s (RK4) = 0.05 s per control step: T = 100 spans 5 s
+  state_box: [[-1.0, 1.0], [-0.785, 0.785], [-1.5, 1.5], [-2.0, 2.0]]   # data (x m, theta rad, x_dot m/s, theta_dot rad/s): around the balanced region, |theta| <= pi/4
+  start_box: [[-0.5, 0.5], [-0.2, 0.2], [-0.05, 0.05], [-0.05, 0.05]]   # perturbed upright start: pole within 0.2 rad, cart off centre, nearly at rest; the goal is (0, 0, 0, 0)
+  goal_angle: 0.3          # success band |theta| <= 0.3 rad ...
+  goal_x: 1.0              # ... and |x| <= 1 m (inside the data box, well inside the suite's +-1.8 m rail), held for all T steps
+  noise_unit: [0.005, 0.005, 0.02, 0.03]   # noise std per level (m, rad, m/s, rad/s): level 2 raises the oracle's planning loss 3.7 -> 9.3 and keeps it balancing (20/20, batched calibration)
+  cost_q: [1.0, 10.0, 0.1, 0.1]   # planning loss Q = diag on (x, theta, x_dot, theta_dot): the pole angle matters most
+  cost_r: 0.1              # R = 0.1 on ctrl
+  pole_radius: 0.06        # drawn pole radius, m (massless render geom; the suite's 0.045 m pole is hidden)
+  view_half: 2.0           # view x in [-2, 2] m, z in [-1, 3] m: the whole rail range (cart centre +-1.8 m, half width 0.2 m) and the pole for |x| <= 1
+  episode_steps: 100       # dm_env / gymnasium episode length = T
+model_params: {}

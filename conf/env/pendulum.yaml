@@ -1,0 +1,26 @@
+# Inverted pendulum (SPEC section 2; the paper's appendix, "Inverted Pendulum"): swing up from
+# hanging down and balance; dm_control suite `pendulum` physics (bench/domains/pendulum.py).
+name: pendulum
+n_z: 3                 # the appendix's latent size
+n_train: 5000          # the appendix's training-set size
+n_test: 1000           # held-out split (same generator, another seed)
+T: 100                 # the appendix's planning horizon (10 s at 0.1 s per step)
+mpc_horizon: 12        # iLQR look-ahead per real step: 1.2 s. Longer fails under noise: the planner's open-loop warm start diverges on the unstable upright (e^(4.4/s * H dt)); shorter misses the swing-up
+net:
+  kind: mlp
+  encoder_hidden: [500, 500]   # 4608-500-500-6
+  decoder_hidden: [500, 500]   # 3-500-500-4608
+transition: {l1: 200, l2: 10, l3: 200, l5: 30, l6: 30}   # the appendix's; l4 = 6, l7 = 12 derived
+physics:
+  action_limit: 2.0        # |torque| <= 2 N m: swings up in 2-3 pumps (~25-30 steps); at the suite's 1 N m the oracle needs 60-75 of the 100 steps and failed 7/20
+  action_repeat: 5         # 5 suite steps of 0.02 s = 0.1 s per control step: T = 100 spans 10 s
+  state_box: [[-3.141592653589793, 3.141592653589793], [-8.0, 8.0]]    # data: every angle; |theta_dot| <= 8 rad/s ~ a fall from upright through the bottom (8.9)
+  start_box: [[3.041592653589793, 3.241592653589793], [-0.5, 0.5]]     # start hanging down (theta = pi +- 0.1 rad) swinging gently (|theta_dot| <= 0.5): from +-0.1 rad/s the short-horizon oracle stayed stuck at the bottom in 2/20; the goal is upright at rest
+  goal_angle: 0.523598775598299   # success: |theta| <= pi/6 (SPEC), reached within T and held to T
+  noise_unit: [0.02, 0.05]  # noise std per level (rad, rad/s): level 2 still lets the oracle swing up and balance (19/20, batched calibration); at [0.03, 0.1] level 2 destroyed it (1/20)
+  cost_q: [1.0, 0.1]       # planning loss Q = diag(1, 0.1) on (theta [rad], theta_dot [rad/s]), goal (0, 0)
+  cost_r: 0.1              # R = 0.1 on the torque [N m]
+  pole_radius: 0.05        # drawn pole radius, m (the suite's pole is massless: looks only)
+  episode_steps: 100       # dm_env / gymnasium episode length = T
+model_params:
+  rce: {middle_weight_start: 10.0, middle_weight_end: 1.0, middle_weight_epochs: 50}  # the paper: weight 10 on the two middle terms of Eq. 13 at first, "eventually" 1 (50 epochs: half the quick profile)

@@ -1,0 +1,144 @@
+"""One parameterised test set over every registered domain (dm_control's suite_test.py style):
+observation spec and dtype, values in [0, 1] and finite; same seed, same dataset; the process
+noise's std is the level times the documented unit; images change exactly when the drawn
+state changes; the oracle's linearization is the derivative of the true step; the dm_env."""
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is imported (by bench or directly)
+
+import numpy as np
+import pytest
+
+from bench.data import generate
+from bench.domains import DOMAINS, build_domain
+from bench.gym import env_config
+
+NAMES = DOMAINS.names()
+_CACHE: dict = {}
+
+
+def domain_of(name, noise=0.0):
+    """The domain as the benchmark configures it (conf/env/<name>.yaml), built once per noise."""
+    key = (name, noise)
+    if key not in _CACHE:
+        _CACHE[key] = build_domain(name, env_config(name)["physics"], noise)
+    return _CACHE[key]
+
+
+def shown_coords(d) -> range:
+    """The state coordinates a single frame shows: all of a one-frame domain's; the positions
+    (the first half: qpos) of a two-frame domain, whose second half are velocities."""
+    return range(d.state_dim) if d.n_frames == 1 else range(d.state_dim // 2)
+
+
+def angle_wrapped(d, r: np.ndarray) -> np.ndarray:
+    coords = list(getattr(d, "angle_coords", ()))
+    r = r.copy()
+    r[:, coords] = np.angle(np.exp(1j * r[:, coords]))
+    return r
+
+
+def test_the_papers_four_domains_are_registered():
+    assert {"planar", "pendulum", "cartpole", "arm"} <= set(NAMES)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_observations_have_the_spec_shape_dtype_and_range(name):
+    d = domain_of(name)
+    rng = np.random.default_rng(0)
+    s_prev = d.sample_states(rng, 6)
+    s = d.step(s_prev, d.sample_actions(rng, 6), rng)
+    x = d.observe(s_prev if d.n_frames == 2 else None, s)
+    assert d.obs_shape == (d.n_frames, d.image_size, d.image_size)
+    assert x.shape == (6, *d.obs_shape) and x.dtype == np.float32
+    assert np.isfinite(x).all() and x.min() >= 0.0 and x.max() <= 1.0
+    assert x.max() == 1.0 and (x == 0).mean() > 0.5  # bright objects on a dark background
+    assert d.action_low.shape == d.action_high.shape == (d.action_dim,)
+    assert d.noise_unit.shape == (d.state_dim,)
+    assert d.cost_Q.shape == (d.state_dim, d.state_dim) and d.cost_R.shape == (d.action_dim,) * 2
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_same_seed_gives_the_same_dataset(name):
+    d = domain_of(name, 1.0)
+    a, b, c = generate(d, 12, seed=3), generate(d, 12, seed=3), generate(d, 12, seed=4)
+    for key in a:
+        np.testing.assert_array_equal(a[key], b[key])
+    assert not np.array_equal(a["s"], c["s"]) and not np.array_equal(a["x"], c["x"])
+    assert a["x"].dtype == np.uint8 and a["x"].shape == (12, *d.obs_shape)
+    if d.n_frames == 2:  # x_{t+1} = (img s_t, img s_{t+1}): its first frame is x_t's second
+        np.testing.assert_array_equal(a["x_next"][:, 0], a["x"][:, 1])
+
+
+@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("level", [0.0, 0.1])
+def test_noise_std_is_the_level_times_the_unit(name, level):
+    d = domain_of(name, level)
+    rng = np.random.default_rng(1)
+    s, _ = d.start_goal(rng, 2000)  # task states: valid, away from obstacles and walls
+    u = np.zeros((len(s), d.action_dim))
+    residual = angle_wrapped(d, d.step(s, u, rng) - d.true_step(s, u))  # [n, ds]
+    if level == 0.0:
+        np.testing.assert_array_equal(residual, 0.0)
+    else:
+        np.testing.assert_allclose(residual.std(0), level * d.noise_unit, rtol=0.1)
+        np.testing.assert_allclose(residual.mean(0), 0.0, atol=0.2 * level * d.noise_unit.max())
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_images_change_when_the_drawn_state_changes_and_not_otherwise(name):
+    d = domain_of(name)
+    states = d.sample_states(np.random.default_rng(2), 8)
+    s = states[:1]
+    first = d.render(s)
+    d.render(states[1:])                      # rendering others in between changes nothing
+    np.testing.assert_array_equal(d.render(s), first)
+    for i in range(d.state_dim):
+        other = states[np.argmax(np.abs(states[:, i] - s[0, i]))]
+        moved = s.copy()
+        moved[0, i] = other[i]                # a far value of coordinate i only
+        changed = not np.array_equal(d.render(moved), first)
+        assert changed == (i in shown_coords(d)), f"coordinate {i}"
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_true_linearization_is_the_derivative_of_the_true_step(name):
+    d = domain_of(name)
+    rng = np.random.default_rng(3)
+    s, _ = d.start_goal(rng, 4)
+    u = 0.3 * d.sample_actions(rng, 4)  # inside the box: the step is smooth there
+    if name == "planar":
+        u = np.zeros_like(u)            # free space around the start: s' = s + u exactly
+    A, B, c = d.true_linearize(s, u)
+    assert A.shape == (4, d.state_dim, d.state_dim) and B.shape == (4, d.state_dim, d.action_dim)
+    ds, du = 1e-4 * rng.standard_normal(s.shape), 1e-4 * rng.standard_normal(u.shape)
+    predicted = (np.einsum("nij,nj->ni", A, s + ds) + np.einsum("nij,nj->ni", B, u + du) + c)
+    actual = d.true_step(s + ds, u + du)
+    np.testing.assert_allclose(angle_wrapped(d, actual - predicted), 0.0, atol=1e-6)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_goal_is_in_its_goal_region(name):
+    d = domain_of(name)
+    _, goal = d.start_goal(np.random.default_rng(4), 5)
+    assert d.in_goal(goal, goal).all()
+    assert d.regression_features(goal).shape[0] == 5
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_dm_env_observes_the_spec_and_steps_like_the_domain(name):
+    d = domain_of(name)
+    env = d.make_env(seed=0)
+    spec = env.observation_spec()["pixels"]
+    ts = env.reset()
+    state_key = "state" if "state" in ts.observation else "position"
+    for _ in range(3):
+        pixels = ts.observation["pixels"]
+        assert pixels.shape == spec.shape and pixels.dtype == np.float32
+        assert np.isfinite(pixels).all() and 0.0 <= pixels.min() and pixels.max() <= 1.0
+        assert pixels.size == np.prod(d.obs_shape)
+        s = ts.observation[state_key].copy()[None]
+        u = 0.5 * d.action_high[None]
+        ts = env.step(u[0])
+        np.testing.assert_allclose(ts.observation[state_key], d.true_step(s, u)[0], atol=1e-8)
+        assert np.isfinite(ts.reward) and ts.reward <= 0
