@@ -47,9 +47,6 @@ class Dataset:
             "x_next": self.x_next[idx].to(device, non_blocking=True).float().div_(255.0),
         }
 
-    def to(self, device: torch.device) -> "Dataset":
-        return Dataset(*(getattr(self, k).to(device) for k in ("x", "u", "x_next", "s", "s_next")))
-
 
 def to_uint8(images: np.ndarray) -> np.ndarray:
     return np.clip(np.rint(images * 255.0), 0, 255).astype(np.uint8)

@@ -90,7 +90,6 @@ class LatentMPCPolicy(_MPCPolicy):
         Q = self.plan_cfg.latent_q * eye_z / scale[:, None, None]         # [B, n_z, n_z]
         u_max2 = float((torch.maximum(self.u_low.abs(), self.u_high.abs()) ** 2).sum())
         R = self.plan_cfg.latent_r / u_max2 * torch.eye(n_u, dtype=self.dtype, device=self.device)
-        self.goal_latent = zg
         self._start(z0, QuadraticCost(Q=Q, R=R, goal=zg, Q_final=self.plan_cfg.final_weight * Q))
 
     def act(self, obs, s) -> np.ndarray:
