@@ -25,7 +25,7 @@ DEFAULT_PARAMS: dict[str, Any] = {
     "goal_angle": 0.523598775598299,  # success: |theta| <= pi/6
     "noise_unit": [0.02, 0.05],      # rad, rad/s
     "cost_q": [1.0, 0.1],            # Q = diag(cost_q) on (theta, theta_dot)
-    "cost_r": 0.1,                   # R = cost_r on the torque
+    "cost_r": 0.3,                   # R = cost_r on the torque
     "pole_radius": 0.05,             # drawn radius of the (massless) pole, m
     "episode_steps": 100,            # dm_env time limit, control steps
 }

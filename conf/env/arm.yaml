@@ -30,7 +30,7 @@ physics:
   task_box: [[-2.0, 2.0], [-2.0, 2.0], [-2.0, 2.0]]   # start and goal configurations, uniform, at rest
   min_start_goal_distance: 0.3      # m between the start and goal end effectors (no episode starts solved)
   goal_radius: 0.08                 # success: end effector within 8 cm of the goal's (~9% of the reach, 5 px), reached and held to T
-  noise_unit: [0.005, 0.005, 0.005, 0.02, 0.02, 0.02]   # noise std per level (rad, rad/s): level 2 degrades the oracle to 14/20 (batched calibration); [0.01, 0.05] destroyed it (2/20)
+  noise_unit: [0.005, 0.005, 0.005, 0.02, 0.02, 0.02]   # noise std per level (rad, rad/s): level 2 degrades the oracle to 14/20 (seeds 0-19); [0.01, 0.05] destroyed it (2/20)
   cost_q: [1.0, 1.0, 1.0, 0.01, 0.01, 0.01]   # planning loss Q = diag on (angles, velocities) about the goal configuration at rest
   cost_r: 0.1                       # R = 0.1 I on the torques [N m]
   view_half: 1.0                    # top view of [-1, 1]^2 m: the whole reachable disc (0.9 m + effector)

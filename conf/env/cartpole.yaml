@@ -23,7 +23,7 @@ physics:
   start_box: [[-0.5, 0.5], [-0.2, 0.2], [-0.05, 0.05], [-0.05, 0.05]]   # perturbed upright start: pole within 0.2 rad, cart off centre, nearly at rest; the goal is (0, 0, 0, 0)
   goal_angle: 0.3          # success band |theta| <= 0.3 rad ...
   goal_x: 1.0              # ... and |x| <= 1 m (inside the data box, well inside the suite's +-1.8 m rail), held for all T steps
-  noise_unit: [0.005, 0.005, 0.02, 0.03]   # noise std per level (m, rad, m/s, rad/s): level 2 raises the oracle's planning loss 3.7 -> 9.3 and keeps it balancing (20/20, batched calibration)
+  noise_unit: [0.005, 0.005, 0.02, 0.03]   # noise std per level (m, rad, m/s, rad/s): level 2 raises the oracle's planning loss 3.7 -> 9.6 and keeps it balancing (20/20, seeds 0-19)
   cost_q: [1.0, 10.0, 0.1, 0.1]   # planning loss Q = diag on (x, theta, x_dot, theta_dot): the pole angle matters most
   cost_r: 0.1              # R = 0.1 on ctrl
   pole_radius: 0.06        # drawn pole radius, m (massless render geom; the suite's 0.045 m pole is hidden)

@@ -12,14 +12,14 @@ net:
   decoder_hidden: [500, 500]   # 3-500-500-4608
 transition: {l1: 200, l2: 10, l3: 200, l5: 30, l6: 30}   # the appendix's; l4 = 6, l7 = 12 derived
 physics:
-  action_limit: 2.0        # |torque| <= 2 N m: swings up in 2-3 pumps (~25-30 steps); at the suite's 1 N m the oracle needs 60-75 of the 100 steps and failed 7/20
+  action_limit: 2.0        # |torque| <= 2 N m: swings up in 2-3 pumps (~25-30 steps); at the suite's 1 N m the oracle needed 60-75 of the 100 steps (with a 3 s look-ahead) and failed 7/20
   action_repeat: 5         # 5 suite steps of 0.02 s = 0.1 s per control step: T = 100 spans 10 s
   state_box: [[-3.141592653589793, 3.141592653589793], [-8.0, 8.0]]    # data: every angle; |theta_dot| <= 8 rad/s ~ a fall from upright through the bottom (8.9)
-  start_box: [[3.041592653589793, 3.241592653589793], [-0.5, 0.5]]     # start hanging down (theta = pi +- 0.1 rad) swinging gently (|theta_dot| <= 0.5): from +-0.1 rad/s the short-horizon oracle stayed stuck at the bottom in 2/20; the goal is upright at rest
+  start_box: [[3.041592653589793, 3.241592653589793], [-0.5, 0.5]]     # start hanging down (theta = pi +- 0.1 rad) swinging gently (|theta_dot| <= 0.5): from +-0.1 rad/s (and R = 0.1) the short-horizon oracle stayed stuck near the bottom in 2/20; the goal is upright at rest
   goal_angle: 0.523598775598299   # success: |theta| <= pi/6 (SPEC), reached within T and held to T
-  noise_unit: [0.02, 0.05]  # noise std per level (rad, rad/s): level 2 still lets the oracle swing up and balance (19/20, batched calibration); at [0.03, 0.1] level 2 destroyed it (1/20)
+  noise_unit: [0.02, 0.05]  # noise std per level (rad, rad/s): the oracle succeeds 20/20, 19/20, 10/20 at levels 0, 1, 2 (seeds 0-19); at [0.03, 0.1] level 2 destroyed it
   cost_q: [1.0, 0.1]       # planning loss Q = diag(1, 0.1) on (theta [rad], theta_dot [rad/s]), goal (0, 0)
-  cost_r: 0.1              # R = 0.1 on the torque [N m]
+  cost_r: 0.3              # R = 0.3 on the torque [N m]: at 0.1 the short-horizon oracle settled at the torque-vs-gravity equilibrium (theta ~ +-2.7) in 3/20 episodes, at 0.3 in 0/20
   pole_radius: 0.05        # drawn pole radius, m (the suite's pole is massless: looks only)
   episode_steps: 100       # dm_env / gymnasium episode length = T
 model_params:
