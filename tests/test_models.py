@@ -31,6 +31,15 @@ def _batch(seed=0, n=16):
 
 @pytest.mark.parametrize("cls", [RCE, E2C])
 def test_loss_is_finite_and_decreases(cls):
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # tiny nets: one thread is fastest and steady on a shared machine
+    try:
+        _fit_toy_system(cls)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _fit_toy_system(cls):
     torch.manual_seed(0)
     model = cls(SHAPE, 2, 3, NET, TRANS)
     batch = _batch()
