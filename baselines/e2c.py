@@ -49,14 +49,13 @@ class E2C(LatentModel):
 
     def loss(self, batch: Batch) -> tuple[Tensor, dict[str, Tensor]]:
         x, u, x_next = batch["x"], batch["u"], batch["x_next"]
-        mu0, logvar0 = self.encoder(x)
+        (mu0, mu1), (logvar0, logvar1) = self.encode_pair(x, x_next)
         z0 = reparameterize(mu0, logvar0)                               # [B, n_z]
         v, r, B, o = self.transition(z0)
         A = rank_one_matrix(v, r)                                       # [B, n_z, n_z]
         Bu_o = (B @ u[..., None]).squeeze(-1) + o
         z_hat = (A @ z0[..., None]).squeeze(-1) + Bu_o                  # sample of N(A mu + Bu + o, C)
         mean_hat = (A @ mu0[..., None]).squeeze(-1) + Bu_o
-        mu1, logvar1 = self.encoder(x_next)
 
         bce_now = bce_with_logits_sum(self.decoder(z0), x)
         bce_next = bce_with_logits_sum(self.decoder(z_hat), x_next)

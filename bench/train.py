@@ -47,7 +47,8 @@ def train(model: LatentModel, data: Dataset, *, epochs: int, batch_size: int, lr
     noise), the history and the elapsed time. Passing that state back as `resume` continues the
     run exactly where it stopped: on the CPU the result is bit-identical to an uninterrupted run.
     """
-    opt = torch.optim.Adam(model.parameters(), lr=lr, weight_decay=weight_decay)
+    opt = make_optimizer(model.parameters(), lr=lr, weight_decay=weight_decay, device=device)
+    data = data.resident(device)
     n = len(data)
     result = TrainResult()
     first_epoch, elapsed_before = 0, 0.0
@@ -69,11 +70,7 @@ def train(model: LatentModel, data: Dataset, *, epochs: int, batch_size: int, lr
         sums: dict[str, torch.Tensor] = {}
         n_batches = 0
         for lo in range(0, n, batch_size):
-            batch = data.batch(order[lo : lo + batch_size], device)
-            loss, terms = model.loss(batch)
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            opt.step()
+            loss, terms = train_step(model.loss, opt, data.batch(order[lo : lo + batch_size], device))
             for k, v in {"loss": loss, **terms}.items():
                 sums[k] = sums.get(k, 0.0) + v.detach()
             n_batches += 1
@@ -92,6 +89,24 @@ def train(model: LatentModel, data: Dataset, *, epochs: int, batch_size: int, lr
     result.final_state = training_state(model, opt, generator, result.history, epochs, result.seconds)
     model.eval()
     return result
+
+
+def make_optimizer(params, *, lr: float, weight_decay: float, device: torch.device) -> torch.optim.Adam:
+    """Adam, fused into one kernel for the whole update on CPU and CUDA: the default per-tensor
+    loop took a third of a planar step at batch 128 (measured on 1 thread: 3.6 ms -> 1.4 ms).
+    Adam is elementwise, so on parameters stacked over seeds (bench.parallel) it is each seed's
+    own Adam."""
+    return torch.optim.Adam(params, lr=lr, weight_decay=weight_decay,
+                            fused=device.type in ("cpu", "cuda"))
+
+
+def train_step(loss_fn: Callable, opt: torch.optim.Optimizer, batch) -> tuple[torch.Tensor, dict]:
+    """One optimizer step on `loss_fn(batch) -> (loss, terms)`: the unit `rce-bench perf` times."""
+    loss, terms = loss_fn(batch)
+    opt.zero_grad(set_to_none=True)
+    loss.backward()
+    opt.step()
+    return loss, terms
 
 
 def training_state(model, opt, generator, history, epoch: int, seconds: float) -> dict:

@@ -1,6 +1,7 @@
 """The interface every learned latent model offers the trainer, the evaluator and the planner."""
 from __future__ import annotations
 
+import torch
 from torch import Tensor, nn
 
 Batch = dict[str, Tensor]  # x [B, C, H, W], u [B, n_u], x_next [B, C, H, W] (float32)
@@ -25,6 +26,12 @@ class LatentModel(nn.Module):
 
     def encode(self, x: Tensor) -> tuple[Tensor, Tensor]:
         return self.encoder(x)
+
+    def encode_pair(self, x: Tensor, x_next: Tensor) -> tuple[tuple[Tensor, Tensor], tuple[Tensor, Tensor]]:
+        """q(z|x_t) and q(z|x_{t+1}) in one encoder call on the stacked batch (one matmul of
+        2B rows per layer instead of two of B): ((mu_t, mu_next), (logvar_t, logvar_next))."""
+        mu, logvar = self.encoder(torch.cat([x, x_next]))
+        return mu.chunk(2), logvar.chunk(2)
 
     def decode(self, z: Tensor) -> Tensor:
         return self.decoder(z)

@@ -89,8 +89,8 @@ class RCE(LatentModel):
 
     def loss(self, batch: Batch) -> tuple[Tensor, dict[str, Tensor]]:
         x, u, x_next = batch["x"], batch["u"], batch["x_next"]
-        mu0, logvar0 = self.encoder(x)                       # p(z_t|x_t) = q_phi(.|x_t)  [B, n_z]
-        mu1, logvar1 = self.encoder(x_next)                  # q_phi(z_hat_{t+1}|x_{t+1})
+        (mu0, mu1), (logvar0, logvar1) = self.encode_pair(x, x_next)
+        # mu0, logvar0: p(z_t|x_t) = q_phi(.|x_t); mu1, logvar1: q_phi(z_hat_{t+1}|x_{t+1})  [B, n_z]
         z_hat = reparameterize(mu1, logvar1)
         mu_b, logvar_b = self.backward_encoder(x, z_hat)     # q_varphi(z_bar_t|x_t, z_hat)
         z_bar = reparameterize(mu_b, logvar_b)
