@@ -46,10 +46,15 @@ class _MPCPolicy:
     def _t(self, a) -> torch.Tensor:
         return torch.as_tensor(np.asarray(a), dtype=self.dtype, device=self.device)
 
+    # Planning needs no autograd at all: inference mode skips its bookkeeping (version
+    # counters, view tracking), ~25% of the cost of a tiny network call (measured on the
+    # planar RCE step). torch.func's autodiff Jacobians still work inside it.
+    @torch.inference_mode()
     def _start(self, x0: torch.Tensor, cost: QuadraticCost) -> None:
         self.trace = {"state": [x0.cpu().numpy()], "plan": []}
         self.planner.reset(x0, cost.goal, Q=cost.Q, R=cost.R, Q_final=cost.Q_final)
 
+    @torch.inference_mode()
     def _act(self, x: torch.Tensor) -> np.ndarray:
         u = self.planner.act(x)
         self.trace["state"].append(x.cpu().numpy())  # the (re-)encoded state planned from
@@ -78,7 +83,7 @@ class LatentMPCPolicy(_MPCPolicy):
         super().__init__(domain, _Dynamics(model.step, linearize), horizon, iters, generator,
                          device=device)
 
-    @torch.no_grad()
+    @torch.inference_mode()
     def _encode(self, obs: np.ndarray) -> torch.Tensor:
         return self.model.encode(self._t(obs))[0]
 

@@ -183,115 +183,162 @@ def _clamp_box(u: Tensor, u_low: Tensor, u_high: Tensor) -> Tensor:
     return torch.minimum(torch.maximum(u, u_low), u_high)
 
 
-def _masked_newton_solve(H: Tensor, g: Tensor, Q_ux: Tensor, at_low: Tensor, at_high: Tensor,
-                         lo: Tensor, hi: Tensor) -> tuple[Tensor, Tensor, Tensor]:
-    """Minimise q(k) = g^T k + 1/2 k^T H k with the clamped dims fixed at their bound.
+def _box_qp(H: Tensor, R: Tensor, lo: Tensor, hi: Tensor, active_set_iters: int
+            ) -> tuple[Tensor, Tensor]:
+    """Control-limited step for min_{lo <= k <= hi} g^T k + 1/2 k^T H k (Tassa et al. 2014),
+    with the gradient and the cross term stacked as R = [g | Q_ux] [B, m, 1+n].
 
-    Clamped dims c get k_c = lo_c or hi_c, the free dims f solve H_ff k_f = -(g_f + H_fc k_c);
-    the feedback gains are K_f = -H_ff^{-1} Q_ux,f and K_c = 0. Done as one masked solve with
-    M = H on free x free, identity on the clamped dims. Shapes: H [B, m, m], g/lo/hi [B, m],
-    Q_ux [B, m, n], masks [B, m] -> k [B, m], K [B, m, n], ok [B] (Cholesky succeeded).
-    """
-    clamped = at_low | at_high
-    free = ~clamped
-    k_fixed = torch.where(at_low, lo, torch.where(at_high, hi, torch.zeros_like(lo)))
-    free_block = free.unsqueeze(-1) & free.unsqueeze(-2)                  # [B, m, m]
-    M = torch.where(free_block, H, torch.zeros_like(H)) + torch.diag_embed(clamped.to(H.dtype))
-    rhs_k = torch.where(free, -(g + (H @ k_fixed.unsqueeze(-1)).squeeze(-1)), k_fixed)
-    rhs_K = torch.where(free.unsqueeze(-1), -Q_ux, torch.zeros_like(Q_ux))
-    L, info = torch.linalg.cholesky_ex(M)
-    ok = info == 0
-    eye = torch.eye(H.shape[-1], dtype=H.dtype, device=H.device)
-    L = torch.where(ok[:, None, None], L, eye)     # keep failed episodes finite; flagged by ok
-    sol = torch.cholesky_solve(torch.cat([rhs_k.unsqueeze(-1), rhs_K], -1), L)  # [B, m, 1+n]
-    return sol[..., 0], sol[..., 1:], ok
-
-
-def _box_newton_step(H: Tensor, g: Tensor, Q_ux: Tensor, lo: Tensor, hi: Tensor,
-                     active_set_iters: int) -> tuple[Tensor, Tensor, Tensor]:
-    """Control-limited step for min_{lo <= k <= hi} g^T k + 1/2 k^T H k (Tassa et al. 2014).
-
-    1. Unconstrained Newton step k = -H^{-1} g (with K = -H^{-1} Q_ux); the dims where it leaves
-       the box are clamped at the bound they cross and the free dims are re-solved
-       (`_masked_newton_solve`).
+    1. Unconstrained Newton step [k | K] = -H^{-1} [g | Q_ux]; the dims where k leaves the box
+       are clamped at the bound they cross and the free dims are re-solved (`_masked_solve`).
     2. Up to `active_set_iters` times: project k into the box and re-choose the clamped set as
        the dims at a bound whose gradient g + H k points out of the box (the KKT sign test of
        Tassa's boxQP), then re-solve; stop early when the set no longer changes. Step 1 alone
        can stall: for m > 1 with a coupled H, a dim at its bound whose Newton step points out
        but whose gradient points in stays clamped, and iLQR then converges to a non-optimal
        point (tests/test_ilqr.py's brute-force QP exposes this with active_set_iters=0).
-    Returns k [B, m] projected into the box, gains K [B, m, n] with zero rows on the clamped
-    dims, and ok [B] (all factorisations succeeded).
+    Returns [k | K] [B, m, 1+n] (k projected into the box, K with zero rows on the clamped
+    dims) and the Cholesky status [B] (0: every factorisation succeeded). Where a
+    factorisation failed the values are garbage (possibly NaN): callers discard them.
+
+    Written for tiny matrices: few torch ops, one host sync (`torch.equal`) in the common
+    unclamped case.
     """
     L, info = torch.linalg.cholesky_ex(H)
-    ok = info == 0
-    eye = torch.eye(H.shape[-1], dtype=H.dtype, device=H.device)
-    L = torch.where(ok[:, None, None], L, eye)     # keep failed episodes finite; flagged by ok
-    sol = -torch.cholesky_solve(torch.cat([g.unsqueeze(-1), Q_ux], -1), L)      # [B, m, 1+n]
-    k, K = sol[..., 0], sol[..., 1:]
+    S = torch.cholesky_solve(R, L).neg_()                               # [B, m, 1+n]
+    k = S.select(-1, 0)
+    k_box = torch.clamp(k, lo, hi)
+    if torch.equal(k_box, k):
+        return S, info                             # inside the box: the Newton step stands
     at_low, at_high = k < lo, k > hi
-    if not bool((at_low | at_high).any()):
-        return k, K, ok                            # inside the box: the Newton step stands
-    k, K, ok_solve = _masked_newton_solve(H, g, Q_ux, at_low, at_high, lo, hi)
-    ok = ok & ok_solve
+    S, info_m = _masked_solve(H, R, k_box, at_low | at_high)
+    info = info | info_m
+    g = R.select(-1, 0).unsqueeze(-1)                                   # [B, m, 1]
     for _ in range(active_set_iters):
-        k_box = _clamp_box(k, lo, hi)
-        grad = g + (H @ k_box.unsqueeze(-1)).squeeze(-1)
+        k_box = torch.clamp(S.select(-1, 0), lo, hi)
+        grad = torch.baddbmm(g, H, k_box.unsqueeze(-1)).squeeze(-1)
         new_low, new_high = (k_box <= lo) & (grad > 0), (k_box >= hi) & (grad < 0)
         if torch.equal(new_low, at_low) and torch.equal(new_high, at_high):
             break                                  # same active set: same solution
         at_low, at_high = new_low, new_high
-        k, K, ok_solve = _masked_newton_solve(H, g, Q_ux, at_low, at_high, lo, hi)
-        ok = ok & ok_solve
-    return _clamp_box(k, lo, hi), K, ok
+        S, info_m = _masked_solve(H, R, k_box, at_low | at_high)
+        info = info | info_m
+    S.select(-1, 0).clamp_(lo, hi)
+    return S, info
 
 
-def _backward_pass(A: Tensor, Bm: Tensor, l_x: Tensor, l_u: Tensor, l_xx: Tensor, l_uu: Tensor,
-                   l_xx_final: Tensor, u_bar: Tensor, u_low: Tensor, u_high: Tensor, mu: Tensor,
-                   active_set_iters: int) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:
+def _masked_solve(H: Tensor, R: Tensor, k_box: Tensor, clamped: Tensor) -> tuple[Tensor, Tensor]:
+    """Minimise q(k) = g^T k + 1/2 k^T H k with the clamped dims fixed at their bound.
+
+    Clamped dims c get k_c = k_box_c (the bound they are clamped at), the free dims f solve
+    H_ff k_f = -(g_f + H_fc k_c); the feedback gains are K_f = -H_ff^{-1} Q_ux,f and K_c = 0.
+    Done as one masked solve with M = H on free x free, identity on the clamped dims, for all
+    columns of R = [g | Q_ux] at once: with X = [k_fixed | 0] (zero on the free rows),
+    M S = X - free * (R + H X).
+    Shapes: H [B, m, m], R [B, m, 1+n], k_box [B, m], clamped [B, m] bool
+    -> S = [k | K] [B, m, 1+n], info [B].
+    """
+    clamped_f = clamped.to(H.dtype)
+    free_f = (~clamped).to(H.dtype).unsqueeze(-1)                       # [B, m, 1]
+    X = torch.nn.functional.pad((k_box * clamped_f).unsqueeze(-1), (0, R.shape[-1] - 1))
+    M = torch.diag_embed(clamped_f).addcmul_(H * free_f, free_f.mT)
+    rhs = X - free_f * torch.baddbmm(R, H, X)
+    L, info = torch.linalg.cholesky_ex(M)
+    return torch.cholesky_solve(rhs, L), info
+
+
+def _box_newton_step(H: Tensor, g: Tensor, Q_ux: Tensor, lo: Tensor, hi: Tensor,
+                     active_set_iters: int) -> tuple[Tensor, Tensor, Tensor]:
+    """The box QP of `_box_qp` with separate arguments: H [B, m, m], g/lo/hi [B, m],
+    Q_ux [B, m, n] -> k [B, m] projected into the box, gains K [B, m, n] with zero rows on the
+    clamped dims, ok [B] (all factorisations succeeded; k = 0, K = 0 where not)."""
+    S, info = _box_qp(H, torch.cat([g.unsqueeze(-1), Q_ux], -1), lo, hi, active_set_iters)
+    ok = info == 0
+    S = torch.where(ok[:, None, None], S, torch.zeros_like(S))
+    return torch.clamp(S[..., 0], lo, hi), S[..., 1:], ok
+
+
+def _augmented_dynamics(A: Tensor, Bm: Tensor) -> tuple[Tensor, Tensor]:
+    """F = [[1, 0, 0], [0, A, B]] [H, B, 1+n, 1+n+m] (maps [1; dx; du] to [1; dx']) and F^T."""
+    H_steps, batch, n, m = Bm.shape
+    F = A.new_zeros(H_steps, batch, 1 + n, 1 + n + m)
+    F[..., 0, 0] = 1.0
+    F[..., 1:, 1:1 + n] = A
+    F[..., 1:, 1 + n:] = Bm
+    return F, F.mT.contiguous()
+
+
+def _augmented_costs(l_x: Tensor, l_u: Tensor, l_xx: Tensor, l_uu: Tensor, l_xx_final: Tensor
+                     ) -> tuple[Tensor, Tensor]:
+    """The cost expansions as symmetric matrices of the augmented vectors [1; dx; du], so that
+    stage cost change = 1/2 [1; dx; du]^T L_t [1; dx; du]: L_t = [[0, l_x^T, l_u^T],
+    [l_x, l_xx, 0], [l_u, 0, l_uu]] [H, B, 1+n+m, 1+n+m], and the terminal V_H [B, 1+n, 1+n]."""
+    H_steps, batch, m = l_u.shape
+    n = l_x.shape[-1]
+    L = l_x.new_zeros(H_steps, batch, 1 + n + m, 1 + n + m)
+    L[..., 1:1 + n, 0] = l_x[:-1]
+    L[..., 1 + n:, 0] = l_u
+    L[..., 0, 1:1 + n] = l_x[:-1]
+    L[..., 0, 1 + n:] = l_u
+    L[..., 1:1 + n, 1:1 + n] = l_xx
+    L[..., 1 + n:, 1 + n:] = l_uu
+    V = l_x.new_zeros(batch, 1 + n, 1 + n)
+    V[:, 1:, 0] = l_x[-1]
+    V[:, 0, 1:] = l_x[-1]
+    V[:, 1:, 1:] = l_xx_final
+    return L, V
+
+
+def _backward_pass(F: Tensor, FT: Tensor, L: Tensor, V_final: Tensor, lo: Tensor, hi: Tensor,
+                   mu: Tensor, active_set_iters: int
+                   ) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:
     """iLQR backward pass in deviation coordinates dx, du about the nominal (x_bar, u_bar).
 
     With dx' = A_t dx + B_t du and V' the next value expansion (V_x, V_xx):
         Q_x  = l_x + A^T V_x          Q_u  = l_u + B^T V_x
         Q_xx = l_xx + A^T V_xx A      Q_ux = B^T V_xx A      Q_uu = l_uu + B^T V_xx B
-    the step solves the box QP with H = Q_uu + mu I (`_box_newton_step`) for du = k + K dx, and
+    the step solves the box QP with H = Q_uu + mu I (`_box_qp`) for du = k + K dx, and
     the value expansion is updated with that k, K (Tassa et al. 2012, eq. 11):
         V_x  = Q_x + K^T Q_uu k + K^T Q_u + Q_ux^T k
         V_xx = Q_xx + K^T Q_uu K + K^T Q_ux + Q_ux^T K.
     The predicted cost change of step size alpha is alpha dV1 + alpha^2 dV2 with
     dV1 = sum_t k^T Q_u, dV2 = sum_t 1/2 k^T Q_uu k.
 
-    A [H, B, n, n], Bm [H, B, n, m], l_x [H+1, B, n], l_u [H, B, m], u_bar [H, B, m], mu [B]
-    -> k [H, B, m], K [H, B, m, n], dV1 [B], dV2 [B], ok [B].
+    Computed on augmented vectors (few, batched ops per step; the time loop is Python): with
+    the value V = [[., V_x^T], [V_x, V_xx]] of [1; dx] and the Q-function matrix
+    Qm = L_t + F_t^T V F_t of [1; dx; du] = [[., Q_x^T, Q_u^T], [Q_x, Q_xx, Q_xu],
+    [Q_u, Q_ux, Q_uu]], the policy [1; dx; du] = W [1; dx], W = [[1, 0], [0, I], [k, K]],
+    gives the update V = W^T Qm W, which is exactly the formulas above.
+
+    F/FT [H, B, 1+n, 1+n+m] / transposed (`_augmented_dynamics`), L [H, B, 1+n+m, 1+n+m],
+    V_final [B, 1+n, 1+n] (`_augmented_costs`), lo/hi [H, B, m] (box of du), mu [B]
+    -> k [H, B, m] (inside the box), K [H, B, m, n], dV1 [B], dV2 [B], ok [B].
     """
-    H_steps, batch, m = u_bar.shape
-    eye_m = torch.eye(m, dtype=u_bar.dtype, device=u_bar.device)
-    V_x = l_x[-1]                                                        # [B, n]
-    V_xx = l_xx_final.expand(batch, *l_xx_final.shape[-2:])              # [B, n, n]
-    ks, Ks = [None] * H_steps, [None] * H_steps
-    dV1 = torch.zeros(batch, dtype=u_bar.dtype, device=u_bar.device)
-    dV2 = torch.zeros_like(dV1)
-    ok = torch.ones(batch, dtype=torch.bool, device=u_bar.device)
-    for t in reversed(range(H_steps)):
-        At, Bt = A[t], Bm[t]                                             # [B, n, n], [B, n, m]
-        Q_x = l_x[t] + (At.mT @ V_x.unsqueeze(-1)).squeeze(-1)           # [B, n]
-        Q_u = l_u[t] + (Bt.mT @ V_x.unsqueeze(-1)).squeeze(-1)           # [B, m]
-        V_A = V_xx @ At
-        Q_xx = l_xx + At.mT @ V_A                                        # [B, n, n]
-        Q_ux = Bt.mT @ V_A                                               # [B, m, n]
-        Q_uu = l_uu + Bt.mT @ V_xx @ Bt                                  # [B, m, m]
-        k, K, ok_t = _box_newton_step(Q_uu + mu[:, None, None] * eye_m, Q_u, Q_ux,
-                                      u_low - u_bar[t], u_high - u_bar[t], active_set_iters)
-        ok = ok & ok_t
-        Quu_k = (Q_uu @ k.unsqueeze(-1)).squeeze(-1)                     # [B, m]
-        V_x = (Q_x + (K.mT @ (Quu_k + Q_u).unsqueeze(-1)).squeeze(-1)
-               + (Q_ux.mT @ k.unsqueeze(-1)).squeeze(-1))
-        K_Qux = K.mT @ Q_ux
-        V_xx = _sym(Q_xx + K.mT @ Q_uu @ K + K_Qux + K_Qux.mT)
-        dV1 = dV1 + (k * Q_u).sum(-1)
-        dV2 = dV2 + 0.5 * (k * Quu_k).sum(-1)
-        ks[t], Ks[t] = k, K
-    return torch.stack(ks), torch.stack(Ks), dV1, dV2, ok
+    H_steps, batch, n1, _ = F.shape
+    m = lo.shape[-1]
+    eye_m = torch.eye(m, dtype=F.dtype, device=F.device)
+    mu_eye = mu[:, None, None] * eye_m                                  # [B, m, m]
+    top = torch.eye(n1, dtype=F.dtype, device=F.device).expand(batch, n1, n1)
+    Qms = torch.empty_like(L)                                           # [H, B, D, D]
+    Ss = F.new_empty(H_steps, batch, m, n1)                             # [k | K] per step
+    infos = []
+    V = V_final
+    for t in range(H_steps - 1, -1, -1):
+        Qm = torch.baddbmm(L[t], FT[t], torch.bmm(V, F[t]), out=Qms[t])  # [B, D, D]
+        Q_uu = Qm[:, n1:, n1:]
+        S, info = _box_qp(Q_uu + mu_eye, Qm[:, n1:, :n1], lo[t], hi[t], active_set_iters)
+        infos.append(info)
+        Ss[t] = S
+        W = torch.cat([top, S], 1)                                      # [B, 1+n+m, 1+n]
+        V = torch.bmm(W.mT, torch.bmm(Qm, W))
+        V = (V + V.mT).mul_(0.5)
+    ok = torch.stack(infos).amax(0) == 0 if H_steps else torch.ones(batch, dtype=torch.bool,
+                                                                      device=F.device)
+    k, K = Ss[..., 0], Ss[..., 1:]
+    Q_u = Qms[:, :, n1:, 0]                                             # [H, B, m]
+    Quu_k = (Qms[:, :, n1:, n1:] @ k.unsqueeze(-1)).squeeze(-1)
+    dV1 = (k * Q_u).sum((0, -1))
+    dV2 = 0.5 * (k * Quu_k).sum((0, -1))
+    return k, K, dV1, dV2, ok
 
 
 def _line_search_rollout(step: StepFn, x0: Tensor, x_bar: Tensor, u_bar: Tensor, k: Tensor,
@@ -302,20 +349,28 @@ def _line_search_rollout(step: StepFn, x0: Tensor, x_bar: Tensor, u_bar: Tensor,
         u_t = clamp(u_bar_t + alpha k_t + K_t (x_t - x_bar_t), u_low, u_high),
         x_{t+1} = step(x_t, u_t).
 
+    The open-loop part u_bar_t + alpha k_t - K_t x_bar_t is computed for all t at once, so
+    each time step costs one batched matrix product, a clamp and the `step` call.
     x0 [B, n], x_bar [H+1, B, n], u_bar/k [H, B, m], K [H, B, m, n], alphas [a]
     -> x [H+1, a, B, n], u [H, a, B, m].
     """
-    n_alpha, (batch, n), m = alphas.shape[0], x0.shape, u_bar.shape[-1]
-    x = x0.expand(n_alpha, batch, n)
+    n_alpha, (batch, n), (H_steps, _, m) = alphas.shape[0], x0.shape, u_bar.shape
+    rows = n_alpha * batch
+    feedforward = ((u_bar - (K @ x_bar[:-1].unsqueeze(-1)).squeeze(-1)).unsqueeze(1)
+                   + alphas[:, None, None] * k.unsqueeze(1))                # [H, a, B, m]
+    feedforward = feedforward.reshape(H_steps, rows, m, 1)
+    K_rows = K.unsqueeze(1).expand(H_steps, n_alpha, batch, m, n).reshape(H_steps, rows, m, n)
+    lo, hi = u_low.reshape(m, 1), u_high.reshape(m, 1)
+    x = x0.expand(n_alpha, batch, n).reshape(rows, n)
     xs, us = [x], []
-    for t in range(u_bar.shape[0]):
-        feedback = (K[t] @ (x - x_bar[t]).unsqueeze(-1)).squeeze(-1)      # [a, B, m]
-        u = _clamp_box(u_bar[t] + alphas[:, None, None] * k[t] + feedback, u_low, u_high)
-        x = step(x.reshape(n_alpha * batch, n), u.reshape(n_alpha * batch, m))
-        x = x.reshape(n_alpha, batch, n)
+    for t in range(H_steps):
+        u = torch.clamp(torch.baddbmm(feedforward[t], K_rows[t], x.unsqueeze(-1)), lo, hi)
+        u = u.squeeze(-1)
+        x = step(x, u)
         xs.append(x)
         us.append(u)
-    return torch.stack(xs), torch.stack(us)
+    return (torch.stack(xs).reshape(H_steps + 1, n_alpha, batch, n),
+            torch.stack(us).reshape(H_steps, n_alpha, batch, m))
 
 
 @torch.no_grad()
@@ -379,13 +434,13 @@ def ilqr(x0: Tensor, u_init: Tensor, dynamics: Union[Dynamics, tuple[StepFn, Lin
         if trajectory_changed:   # after an iteration rejected everywhere, reuse the expansion
             A, Bm, _ = dynamics.linearize(x_bar[:-1].reshape(H_steps * batch, n),
                                           u_bar.reshape(H_steps * batch, m))
-            A = A.reshape(H_steps, batch, n, n)
-            Bm = Bm.reshape(H_steps, batch, n, m)
-            l_x, l_u, l_xx, l_uu, l_xx_final = cost.derivatives(x_bar, u_bar)
+            F, FT = _augmented_dynamics(A.reshape(H_steps, batch, n, n),
+                                        Bm.reshape(H_steps, batch, n, m))
+            L, V_final = _augmented_costs(*cost.derivatives(x_bar, u_bar))
+            lo, hi = u_low - u_bar, u_high - u_bar                       # [H, B, m]
 
         for _try in range(max_backward_tries):
-            k, K, dV1, dV2, ok = _backward_pass(A, Bm, l_x, l_u, l_xx, l_uu, l_xx_final, u_bar,
-                                                u_low, u_high, mu, active_set_iters)
+            k, K, dV1, dV2, ok = _backward_pass(F, FT, L, V_final, lo, hi, mu, active_set_iters)
             failed = ~ok & ~done
             if not bool(failed.any()):
                 break
