@@ -418,3 +418,36 @@ def test_receding_horizon_same_seed_same_actions():
 
     torch.testing.assert_close(run(7), run(7), rtol=0, atol=0)
     assert not torch.equal(run(7), run(8))
+
+
+def test_feedback_warm_start_beats_the_shifted_plan_on_an_unstable_system():
+    """x' = 1.3 x + u is unstable: after a perturbation of the real state, the shifted open-loop
+    plan diverges, while rolling it out with the previous solution's gains
+    (u = u_bar + K (x - x_bar)) stays near the plan; with no perturbation both warm starts
+    are the same trajectory."""
+    def step(x, u):
+        return 1.3 * x + u
+
+    def linearize(x, u):
+        N, n = x.shape
+        eye = torch.eye(n, dtype=x.dtype).expand(N, n, n)
+        return 1.3 * eye, eye, torch.zeros_like(x)
+
+    def planner(warm_start):
+        return RecedingHorizonPlanner((step, linearize), horizon=15, u_low=[-2.0], u_high=[2.0],
+                                      iters=5, generator=torch.Generator().manual_seed(0),
+                                      Q=torch.eye(1, dtype=F64), R=0.1 * torch.eye(1, dtype=F64),
+                                      warm_start=warm_start)
+
+    x0, goal = torch.full((3, 1), 1.0, dtype=F64), torch.zeros(3, 1, dtype=F64)
+    kick = torch.tensor([[0.3], [-0.3], [0.0]], dtype=F64)
+    initial_costs = {}
+    for mode in ("shift", "feedback"):
+        p = planner(mode)
+        p.reset(x0, goal)
+        u = p.act(x0)
+        x1 = step(x0, u) + kick
+        p.act(x1)
+        initial_costs[mode] = p.last_result.cost_history[0]
+    assert bool((initial_costs["feedback"][:2] < 0.5 * initial_costs["shift"][:2]).all())
+    torch.testing.assert_close(initial_costs["feedback"][2], initial_costs["shift"][2])

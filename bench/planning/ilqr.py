@@ -172,6 +172,8 @@ class ILQRResult:
     mu: Tensor              # [B]         final Levenberg-Marquardt regularisation
     converged: Tensor       # [B]         bool, episode stopped by the tolerance (or mu_max)
     iterations: int         # I, iterations actually run (<= iters)
+    K: Optional[Tensor] = None  # [H, B, m, n] feedback gains of the last backward pass (the
+    #                             last iteration's expansion; zero where it failed)
 
 
 def _as_bound(b: BoundLike, m: int, like: Tensor) -> Tensor:
@@ -378,7 +380,8 @@ def ilqr(x0: Tensor, u_init: Tensor, dynamics: Union[Dynamics, tuple[StepFn, Lin
          cost: QuadraticCost, u_low: BoundLike, u_high: BoundLike, iters: int = 10, *,
          alphas: Sequence[float] = DEFAULT_ALPHAS, mu_init: float = 1e-6, mu_min: float = 1e-6,
          mu_max: float = 1e10, mu_factor: float = 10.0, tol: float = 1e-9,
-         active_set_iters: int = 3, max_backward_tries: int = 8) -> ILQRResult:
+         active_set_iters: int = 3, max_backward_tries: int = 8,
+         x_init: Optional[Tensor] = None) -> ILQRResult:
     """Batched iLQR with box-bounded controls. For every episode b independently it solves
 
         min_{u_0..u_{H-1}}  sum_{t=0}^{H-1} [ (x_t - g_b)^T Q (x_t - g_b) + u_t^T R u_t ]
@@ -408,6 +411,8 @@ def ilqr(x0: Tensor, u_init: Tensor, dynamics: Union[Dynamics, tuple[StepFn, Lin
             Newton step exactly as in Tassa et al. 2014's clamping rule).
         max_backward_tries: backward-pass retries with mu raised for episodes whose Q_uu + mu I
             is not positive definite.
+        x_init: [H+1, B, n] the rollout of u_init from x0 with `step`, when the caller already
+            has it (saves one rollout); u_init must then lie in the box.
     """
     if x0.dim() != 2 or u_init.dim() != 3 or u_init.shape[1] != x0.shape[0]:
         raise ValueError(f"expected x0 [B, n] and u_init [H, B, m], got {tuple(x0.shape)} "
@@ -423,7 +428,7 @@ def ilqr(x0: Tensor, u_init: Tensor, dynamics: Union[Dynamics, tuple[StepFn, Lin
     arange_b = torch.arange(batch, device=x0.device)
 
     u_bar = _clamp_box(u_init.to(x0), u_low, u_high)                     # [H, B, m]
-    x_bar = rollout(dynamics.step, x0, u_bar)                             # [H+1, B, n]
+    x_bar = rollout(dynamics.step, x0, u_bar) if x_init is None else x_init.to(x0)
     J = cost.trajectory_cost(x_bar, u_bar)                                # [B]
     mu = torch.full((batch,), float(mu_init), dtype=x0.dtype, device=x0.device)
     done = torch.zeros(batch, dtype=torch.bool, device=x0.device)
@@ -485,7 +490,7 @@ def ilqr(x0: Tensor, u_init: Tensor, dynamics: Union[Dynamics, tuple[StepFn, Lin
         x=x_bar, u=u_bar, cost=J, cost_history=torch.stack(history),
         accepted=torch.stack(accepted_hist) if iterations else empty.bool(),
         alpha=torch.stack(alpha_hist) if iterations else empty.to(x0.dtype),
-        mu=mu, converged=done, iterations=iterations)
+        mu=mu, converged=done, iterations=iterations, K=K if iterations else None)
 
 
 # --------------------------------------------------------------------------------------------
@@ -511,7 +516,7 @@ class RecedingHorizonPlanner:
                  *, generator: torch.Generator, iters: int = 3,
                  Q: Optional[Tensor] = None, R: Optional[Tensor] = None,
                  Q_final: Optional[Tensor] = None, goal: Optional[Tensor] = None,
-                 ilqr_options: Optional[dict[str, Any]] = None):
+                 ilqr_options: Optional[dict[str, Any]] = None, warm_start: str = "feedback"):
         if horizon < 1:
             raise ValueError(f"horizon must be >= 1, got {horizon}")
         self.dynamics = as_dynamics(dynamics)
@@ -524,6 +529,11 @@ class RecedingHorizonPlanner:
         self.iters = int(iters)
         self.Q, self.R, self.Q_final, self.goal = Q, R, Q_final, goal
         self.ilqr_options = dict(ilqr_options or {})
+        if warm_start not in ("shift", "feedback"):
+            raise ValueError(f"warm_start must be 'shift' or 'feedback', got {warm_start!r}")
+        self.warm_start = warm_start
+        self._K_plan: Optional[Tensor] = None            # [H, B, m, n] (feedback warm start)
+        self._x_ref: Optional[Tensor] = None             # [H+1, B, n] states the gains act on
         self.cost: Optional[QuadraticCost] = None
         self.last_result: Optional[ILQRResult] = None
         self._u_plan: Optional[Tensor] = None            # [H, B, m]
@@ -555,6 +565,7 @@ class RecedingHorizonPlanner:
         self.u_high = self.u_high.to(x0)
         self._u_plan = self._random_actions(self.horizon, batch)
         self._x_plan = rollout(self.dynamics.step, x0, self._u_plan)
+        self._K_plan = self._x_ref = None
         self.last_result = None
 
     @torch.no_grad()
@@ -562,11 +573,23 @@ class RecedingHorizonPlanner:
         """Replan from the current state x [B, n]; return the first planned action [B, m]."""
         if self._u_plan is None or self.cost is None:
             raise RuntimeError("call reset() before act()")
-        result = ilqr(x, self._u_plan, self.dynamics, self.cost, self.u_low, self.u_high,
-                      iters=self.iters, **self.ilqr_options)
+        u_init, x_init = self._u_plan, None
+        if self._K_plan is not None:
+            # closed-loop warm start: u_t = clamp(u_bar_t + K_t (x_t - x_bar_t)) from the real x
+            x_cl, u_cl = _line_search_rollout(
+                self.dynamics.step, x, self._x_ref, self._u_plan, torch.zeros_like(self._u_plan),
+                self._K_plan, torch.zeros(1, dtype=x.dtype, device=x.device), self.u_low,
+                self.u_high)
+            u_init, x_init = u_cl[:, 0], x_cl[:, 0]
+        result = ilqr(x, u_init, self.dynamics, self.cost, self.u_low, self.u_high,
+                      iters=self.iters, x_init=x_init, **self.ilqr_options)
         self.last_result = result
         self._x_plan = result.x
-        self._u_plan = torch.cat([result.u[1:], self._random_actions(1, x.shape[0])])
+        batch = x.shape[0]
+        self._u_plan = torch.cat([result.u[1:], self._random_actions(1, batch)])
+        if self.warm_start == "feedback" and result.K is not None and self.horizon > 1:
+            self._K_plan = torch.cat([result.K[1:], torch.zeros_like(result.K[:1])])
+            self._x_ref = torch.cat([result.x[1:], result.x[-1:]])
         return result.u[0]
 
     @property
