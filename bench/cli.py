@@ -112,14 +112,16 @@ def cmd_run(args: list[str]) -> int:
         return _multirun(overrides)
     cfg = compose(overrides)
     from bench.registry import UnknownNameError
-    from bench.runner import execute, run_dir
+    from bench.runner import execute_all, run_dir
 
     try:
-        metrics = execute(cfg)
+        done = execute_all(cfg)
     except (ConfigError, UnknownNameError, OSError, ValueError) as err:
         raise UsageError(str(err)) from None
-    print(summary_line(metrics, run_dir(cfg)))
-    return 0 if metrics["status"] == "ok" else 1
+    for metrics in done:
+        cfg.seed = metrics["seed"]
+        print(summary_line(metrics, run_dir(cfg)))
+    return 0 if all(m["status"] == "ok" for m in done) else 1
 
 
 def summary_line(m: dict, where) -> str:
@@ -162,6 +164,7 @@ def cmd_sweep(args: list[str]) -> int:
     try:
         validate(cfg)
         plan = sweep.plan(cfg, overrides)
+        sweep.launches(plan, overrides)   # parallel seeds need consecutive seeds: say so now
     except (ConfigError, ValueError) as err:
         raise UsageError(_one_paragraph(err)) from None
     _check_grid(plan)

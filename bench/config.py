@@ -89,6 +89,13 @@ class PlanConfig:
 
 
 @dataclass
+class TrainConfig:
+    """How training runs (not what it computes: a run's results key leaves this out)."""
+    parallel_seeds: int = 1                # N > 1: seeds seed .. seed+N-1 trained in one process
+    last_seed: Optional[int] = None        # a group stops at this seed (sweeps set it: the grid's last)
+
+
+@dataclass
 class ExperimentConfig:
     """One of the paper's tables as a sweep (conf/experiment/table{1..4}.yaml); empty outside one.
 
@@ -110,6 +117,7 @@ class Config:
     env: EnvConfig = field(default_factory=EnvConfig)
     profile: ProfileConfig = field(default_factory=ProfileConfig)
     plan: PlanConfig = field(default_factory=PlanConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
     experiment: ExperimentConfig = field(default_factory=ExperimentConfig)
     noise: float = 0.0                     # process-noise level (the paper's Sigma column)
     seed: int = 0
@@ -157,6 +165,8 @@ def validate(cfg) -> None:
     _check(cfg.env.T >= 1, "env.T", cfg.env.T, "an integer >= 1")
     _check(cfg.env.mpc_horizon >= 1, "env.mpc_horizon", cfg.env.mpc_horizon, "an integer >= 1")
     _check(cfg.plan.episodes >= 1, "plan.episodes", cfg.plan.episodes, "an integer >= 1")
+    _check(cfg.train.parallel_seeds >= 1, "train.parallel_seeds", cfg.train.parallel_seeds,
+           "an integer >= 1 (1: one seed per process)")
     _check(cfg.checkpoint_every >= 0, "checkpoint_every", cfg.checkpoint_every, "an integer >= 0")
     _check(cfg.bad_checkpoint in BAD_CHECKPOINT, "bad_checkpoint", cfg.bad_checkpoint,
            " | ".join(BAD_CHECKPOINT))

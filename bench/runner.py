@@ -6,6 +6,7 @@ when the run is complete (status ok or failed), so a kill never leaves a run tha
 """
 from __future__ import annotations
 
+import copy
 import json
 import logging
 import os
@@ -13,7 +14,9 @@ import platform
 import shutil
 import subprocess
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -27,6 +30,7 @@ from bench.episodes import run_episodes
 from bench.evaluate import latent_means, linear_r2, prediction_losses
 from bench.io import atomic_write, atomic_write_json, atomic_write_text, check_writable
 from bench.models import MODELS, build_model
+from bench.parallel import train_parallel
 from bench.recording import record_run
 from bench.train import TrainingDiverged, history_csv, train
 
@@ -81,8 +85,121 @@ def preflight(cfg) -> Path:
     return out
 
 
+@dataclass
+class _Run:
+    """One run being built in its stage folder `<run dir>.partial/`."""
+    cfg: Any
+    final: Path
+    stage: Path
+    domain: Any
+    entry: Any
+    model: Any
+    generator: torch.Generator
+    device: torch.device
+    sizes: Any
+    metrics: dict
+    resume: dict | None = None
+    history: list = field(default_factory=list)
+    test_set: Any = None
+    episode: Any = None
+    trace: Any = None
+
+
+def execute_all(cfg) -> list[dict]:
+    """The runs one command or sweep job does: one, or a learned model's group of parallel seeds."""
+    if cfg.train.parallel_seeds > 1 and MODELS.get(cfg.model.name).learned:
+        return execute_seeds(cfg)
+    return [execute(cfg)]
+
+
 def execute(cfg) -> dict:
-    """Do one run and return its metrics (also written to <run dir>/metrics.json)."""
+    """Do one run and return its metrics (also written to <run dir>/metrics.json). With
+    train.parallel_seeds = N > 1 a learned model's seeds cfg.seed .. cfg.seed + N - 1 are done
+    together (execute_seeds); the first one's metrics are returned."""
+    if cfg.train.parallel_seeds > 1 and MODELS.get(cfg.model.name).learned:
+        return execute_seeds(cfg)[0]
+    run = _begin(cfg)
+    if isinstance(run, dict):
+        return run
+    try:
+        if run.entry.learned:
+            train_set = _load_data(run)
+            result = train(run.model, train_set, epochs=cfg.profile.epochs,
+                           batch_size=cfg.profile.batch_size, lr=cfg.profile.lr,
+                           weight_decay=cfg.profile.weight_decay, device=run.device,
+                           generator=run.generator, progress=cfg.progress,
+                           checkpoint_every=cfg.checkpoint_every, resume=run.resume,
+                           save_state=lambda state: save_checkpoint(run.stage / "checkpoint.pt", state))
+            _evaluate(run, result)
+        _plan_run(run)
+    except TrainingDiverged as err:
+        _diverged(run, err)
+    return _finish(run)
+
+
+def execute_seeds(cfg) -> list[dict]:
+    """Seeds cfg.seed .. cfg.seed + train.parallel_seeds - 1 (not past train.last_seed) of one
+    learned model, trained in one
+    process (bench.parallel), then each evaluated, planned and written to its own run directory,
+    exactly as a sequential run's. Finished seeds are skipped; a killed group resumes from its
+    checkpoint (in the first unfinished seed's stage folder)."""
+    stop = int(cfg.seed) + int(cfg.train.parallel_seeds)
+    if cfg.train.last_seed is not None:
+        stop = min(stop, int(cfg.train.last_seed) + 1)
+    cfgs = []
+    for seed in range(int(cfg.seed), max(stop, int(cfg.seed) + 1)):
+        c = copy.deepcopy(cfg)
+        c.seed = seed
+        cfgs.append(c)
+    runs = [_begin(c) for c in cfgs]
+    todo = [r for r in runs if not isinstance(r, dict)]
+    if todo:
+        ckpt = todo[0].stage / "group_checkpoint.pt"
+        resume = _group_resume(ckpt, todo)
+        datasets = [_load_data(r) for r in todo]
+        results = train_parallel(
+            [r.model for r in todo], datasets, [r.generator for r in todo],
+            epochs=cfg.profile.epochs, batch_size=cfg.profile.batch_size, lr=cfg.profile.lr,
+            weight_decay=cfg.profile.weight_decay, device=todo[0].device, progress=cfg.progress,
+            checkpoint_every=cfg.checkpoint_every, resume=resume,
+            save_state=lambda state: save_checkpoint(ckpt, {**state, "seeds": _seeds(todo)}))
+        for run, result in zip(todo, results):
+            try:
+                if isinstance(result, TrainingDiverged):
+                    raise result
+                _evaluate(run, result)
+                _plan_run(run)
+            except TrainingDiverged as err:
+                _diverged(run, err)
+        finished = {id(r): _finish(r) for r in todo}
+        if ckpt.exists():
+            ckpt.unlink()   # the first run's stage was renamed: this only guards odd cases
+    return [r if isinstance(r, dict) else finished[id(r)] for r in runs]
+
+
+def _seeds(runs: list[_Run]) -> list[int]:
+    return [int(r.cfg.seed) for r in runs]
+
+
+def _group_resume(ckpt: Path, todo: list[_Run]) -> dict | None:
+    """A killed group's stacked training state, if it holds exactly these unfinished seeds."""
+    if not ckpt.exists():
+        return None
+    try:
+        state = load_checkpoint(ckpt)
+    except CheckpointError:
+        if todo[0].cfg.bad_checkpoint == "restart":
+            log.warning("unreadable checkpoint %s: starting the group afresh", ckpt)
+            return None
+        raise
+    if state.get("seeds") != _seeds(todo) or state.get("epoch", 0) > todo[0].cfg.profile.epochs:
+        log.info("discarding %s: it was made for seeds %s", ckpt, state.get("seeds"))
+        return None
+    return state
+
+
+def _begin(cfg) -> _Run | dict:
+    """Checks, the skip of a finished run (its metrics), else the run's stage and model."""
     final = preflight(cfg)
     if (final / "metrics.json").exists() and not cfg.overwrite:
         metrics = json.loads((final / "metrics.json").read_text())
@@ -104,53 +221,68 @@ def execute(cfg) -> dict:
                      "seed": int(cfg.seed), "profile": cfg.profile.name, "status": "ok",
                      "reason": None, **{k: None for k in METRIC_KEYS},
                      "train_seconds": 0.0, "plan_seconds": 0.0, "data_seconds": 0.0,
-                     "versions": versions(), "sizes": sizes.__dict__}
+                     "versions": versions(), "sizes": sizes.__dict__,
+                     "parallel_seeds": int(cfg.train.parallel_seeds) if entry.learned else 1}
     model = build_model(cfg, domain, device)   # raises on bad model.params: before any write
     stage = final.with_name(final.name + ".partial")
     resume = _resume_state(stage, cfg)
-    if resume is None and stage.exists():
+    if resume is None and stage.exists() and not (stage / "group_checkpoint.pt").exists():
         shutil.rmtree(stage)
     stage.mkdir(parents=True, exist_ok=True)
     atomic_write_text(stage / "config.yaml", OmegaConf.to_yaml(cfg, resolve=True))
-    generator = torch.Generator().manual_seed(cfg.seed)
-    history: list = []
-    test_set = episode = trace = None
-    try:
-        if entry.learned:
-            t0 = time.perf_counter()
-            cache = Path(cfg.results_dir) / "cache"
-            train_set = load_or_generate(domain, sizes.n_train, cfg.seed, "train", cache)
-            test_set = load_or_generate(domain, sizes.n_test, cfg.seed, "test", cache)
-            metrics["data_seconds"] = time.perf_counter() - t0
-            result = train(model, train_set, epochs=cfg.profile.epochs,
-                           batch_size=cfg.profile.batch_size, lr=cfg.profile.lr,
-                           weight_decay=cfg.profile.weight_decay, device=device,
-                           generator=generator, progress=cfg.progress,
-                           checkpoint_every=cfg.checkpoint_every, resume=resume,
-                           save_state=lambda state: save_checkpoint(stage / "checkpoint.pt", state))
-            history = result.history
-            metrics["train_seconds"] = result.seconds
-            metrics["train_terms"] = {k: v for k, v in history[-1].items()
-                                      if k not in ("epoch", "seconds")} if history else {}
-            metrics.update(prediction_losses(model, test_set, device))
-            metrics["latent_r2"] = linear_r2(latent_means(model, test_set, device), torch.as_tensor(
-                domain.regression_features(test_set.s.numpy())))  # (cos, sin) for angles
-            save_checkpoint(stage / "checkpoint.pt", result.final_state)
-        plan_metrics, episode, trace = _plan(cfg, domain, entry, model, sizes, generator, device)
-        metrics.update(plan_metrics)
-    except TrainingDiverged as err:
-        metrics.update(status="failed", reason=str(err), failed_epoch=err.epoch,
+    return _Run(cfg=cfg, final=final, stage=stage, domain=domain, entry=entry, model=model,
+                generator=torch.Generator().manual_seed(cfg.seed), device=device, sizes=sizes,
+                metrics=metrics, resume=resume)
+
+
+def _load_data(run: _Run):
+    """The run's training set (returned) and held-out set (kept on the run), timed."""
+    t0 = time.perf_counter()
+    cache = Path(run.cfg.results_dir) / "cache"
+    train_set = load_or_generate(run.domain, run.sizes.n_train, run.cfg.seed, "train", cache)
+    run.test_set = load_or_generate(run.domain, run.sizes.n_test, run.cfg.seed, "test", cache)
+    run.metrics["data_seconds"] = time.perf_counter() - t0
+    return train_set
+
+
+def _evaluate(run: _Run, result) -> None:
+    """Held-out losses and latent_r2 of the trained model; its final training state saved."""
+    history, metrics, domain, test_set = result.history, run.metrics, run.domain, run.test_set
+    run.history = history
+    metrics["train_seconds"] = result.seconds
+    metrics["train_terms"] = {k: v for k, v in history[-1].items()
+                              if k not in ("epoch", "seconds")} if history else {}
+    metrics.update(prediction_losses(run.model, test_set, run.device))
+    metrics["latent_r2"] = linear_r2(latent_means(run.model, test_set, run.device), torch.as_tensor(
+        domain.regression_features(test_set.s.numpy())))  # (cos, sin) for angles
+    save_checkpoint(run.stage / "checkpoint.pt", result.final_state)
+
+
+def _plan_run(run: _Run) -> None:
+    plan_metrics, run.episode, run.trace = _plan(run.cfg, run.domain, run.entry, run.model,
+                                                 run.sizes, run.generator, run.device)
+    run.metrics.update(plan_metrics)
+
+
+def _diverged(run: _Run, err: TrainingDiverged) -> None:
+    run.metrics.update(status="failed", reason=str(err), failed_epoch=err.epoch,
                        last_finite_terms=err.last_terms)
-        history = err.history
-    if cfg.record:
-        metrics["files"] = record_run(stage, cfg=cfg, domain=domain, model=model, test_set=test_set,
-                                      episode=episode, trace=trace, history=history)
-    atomic_write_text(stage / "train_log.csv", history_csv(history))
-    atomic_write_json(stage / "metrics.json", metrics)
-    if final.exists():
-        shutil.rmtree(final)
-    os.replace(stage, final)
-    return metrics
+    run.history = err.history
+
+
+def _finish(run: _Run) -> dict:
+    """Recording, log and metrics into the stage, then the stage renamed to the run's path."""
+    if run.cfg.record:
+        run.metrics["files"] = record_run(run.stage, cfg=run.cfg, domain=run.domain, model=run.model,
+                                          test_set=run.test_set, episode=run.episode,
+                                          trace=run.trace, history=run.history)
+    (run.stage / "group_checkpoint.pt").unlink(missing_ok=True)
+    atomic_write_text(run.stage / "train_log.csv", history_csv(run.history))
+    atomic_write_json(run.stage / "metrics.json", run.metrics)
+    if run.final.exists():
+        shutil.rmtree(run.final)
+    os.replace(run.stage, run.final)
+    return run.metrics
 
 
 class CheckpointError(ValueError):

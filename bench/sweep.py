@@ -79,6 +79,7 @@ class Plan:
     parallel: int = 1
     launcher: str = "basic"
     device: str = "cpu"
+    parallel_seeds: int = 1                                 # train.parallel_seeds
 
     @property
     def todo(self) -> list[RunKey]:
@@ -196,6 +197,7 @@ def plan(cfg, overrides: list[str]) -> Plan:
     out.seconds_per_run, out.measured = per_run_seconds(cfg, runs)
     out.parallel, out.launcher = parallel_jobs(cfg, len(out.todo))
     out.device = str(cfg.device)
+    out.parallel_seeds = int(cfg.train.parallel_seeds)
     return out
 
 
@@ -343,14 +345,16 @@ def task(cfg) -> float | None:
     # a cluster node starts from the scheduler's environment
     os.environ.setdefault("MUJOCO_GL", "egl")
     from bench.cli import setup_logging, summary_line
-    from bench.runner import execute, run_dir
+    from bench.runner import execute_all, run_dir
 
     setup_logging()
     if cfg.threads == 0 and os.environ.get("SLURM_CPUS_PER_TASK"):
         cfg.threads = int(os.environ["SLURM_CPUS_PER_TASK"])   # os.cpu_count() is the node's
-    metrics = execute(cfg)
-    print(summary_line(metrics, run_dir(cfg)), flush=True)
-    return metrics.get("plan_loss")
+    metrics = execute_all(cfg)
+    for m in metrics:
+        cfg.seed = m["seed"]
+        print(summary_line(m, run_dir(cfg)), flush=True)
+    return metrics[0].get("plan_loss")
 
 
 def launch(overrides: list[str]) -> None:
@@ -377,13 +381,16 @@ def run(sweep: Plan, overrides: list[str], stream: TextIO | None = None) -> int:
     # the launchers log every job's overrides: the progress lines and the runs' summaries say it
     for name in ("hydra", "hydra_plugins"):
         logging.getLogger(name).setLevel(logging.WARNING)
+    batches = launches(sweep, overrides)
     monitor = Progress(sweep, stream)
     monitor.start()
     error = None
     try:
-        launch(overrides)
-    except SystemExit as exit_:   # hydra.main reports a failed job, then exits
-        error = exit_.code
+        for batch in batches:
+            try:
+                launch(batch)
+            except SystemExit as exit_:   # hydra.main reports a failed job, then exits
+                error = exit_.code
     finally:
         monitor.stop()
     print(f"[{sweep.name}] finished: {len(monitor.finished)}/{len(sweep.runs)} runs done in "
@@ -398,6 +405,34 @@ def run(sweep: Plan, overrides: list[str], stream: TextIO | None = None) -> int:
               f"does only what is missing): " + ", ".join(_short(r) for r in missing[:10]),
               file=stream, flush=True)
     return 0 if not failed and not missing and not error else 1
+
+
+def launches(sweep: Plan, overrides: list[str]) -> list[list[str]]:
+    """The multiruns that do the grid. With train.parallel_seeds = N > 1 the learned models get
+    one job per group of N consecutive seeds (each job trains its group in one process, up to
+    the grid's last seed) and the reference rows, which train nothing, one job per seed."""
+    from bench.cli import override_key
+
+    n = sweep.parallel_seeds
+    if n <= 1:
+        return [list(overrides)]
+    seeds = sorted({r.seed for r in sweep.runs})
+    if seeds != list(range(seeds[0], seeds[-1] + 1)):
+        raise ValueError(f"train.parallel_seeds={n} needs consecutive seeds in the grid, got "
+                         f"{', '.join(map(str, seeds))}")
+    models = list(dict.fromkeys(r.model for r in sweep.runs))
+    learned = [m for m in models if m not in REFERENCE_MODELS]
+    references = [m for m in models if m in REFERENCE_MODELS]
+    rest = [o for o in overrides if override_key(o) not in ("model", "seed", "train.last_seed")]
+    out = []
+    if learned:
+        starts = ",".join(str(s) for s in range(seeds[0], seeds[-1] + 1, n))
+        out.append([*rest, f"model={','.join(learned)}", f"seed={starts}",
+                    f"train.last_seed={seeds[-1]}"])
+    if references:
+        out.append([*rest, f"model={','.join(references)}",
+                    f"seed={','.join(str(s) for s in seeds)}"])
+    return out
 
 
 def _short(run: RunKey) -> str:

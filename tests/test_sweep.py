@@ -131,3 +131,18 @@ def test_submitit_local_sweep_runs_the_grid(tmp_path):
     runs = finished_runs(tmp_path)
     assert sorted(p.parent.parent.name for p in runs) == ["oracle", "random"]
     assert list((tmp_path / "sweeps" / "table1" / ".submitit").glob("*/*_result.pkl"))
+
+
+def test_parallel_seeds_group_the_learned_models_seeds(tmp_path):
+    overrides = ["experiment=table1", "profile=quick", "noise=0", "train.parallel_seeds=2",
+                 f"results_dir={tmp_path}"]
+    plan = sweep.plan(compose(sweep.fixed_overrides(overrides), hydra_node=True), overrides)
+    learned, references = sweep.launches(plan, overrides)
+    # quick: seeds 0..4 -> groups starting at 0, 2, 4; the last group stops at seed 4
+    assert "model=rce,e2c" in learned and "seed=0,2,4" in learned and "train.last_seed=4" in learned
+    assert "model=oracle,random" in references and "seed=0,1,2,3,4" in references
+    assert sweep.launches(sweep.plan(compose(sweep.fixed_overrides(overrides[:2]), hydra_node=True),
+                                     overrides[:2]), overrides[:2]) == [overrides[:2]]
+    gaps = [*overrides, "seed=0,3"]
+    with pytest.raises(ValueError, match="consecutive seeds"):
+        sweep.launches(sweep.plan(compose(sweep.fixed_overrides(gaps), hydra_node=True), gaps), gaps)
