@@ -10,11 +10,12 @@ JOBS ?=                      # parallel runs (joblib); empty: one per core
 SWEEP_ARGS ?=                # more overrides, e.g. hydra/launcher=slurm device=cuda
 TABLES := table1 table2 table3 table4
 
-.PHONY: help install egl test smoke tables $(TABLES)
+.PHONY: help install egl test smoke bench tables $(TABLES)
 help:
 	@echo "make install   set up: EGL libraries (apt, if missing), CPU torch 2.13.0 (if no torch), rce-bench[dev]"
 	@echo "make test      the test suite (pytest)"
 	@echo "make smoke     one tiny end-to-end run per model on planar"
+	@echo "make bench     the benchmark: results/bench/<host>-<date>.json (BENCH_ARGS='parts=train env=planar ...')"
 	@echo "make table1    the paper's Table 1 (planar): sweep, then results/tables/table1.{md,csv,tex}"
 	@echo "               (table2 pendulum, table3 cartpole, table4 arm; 'make tables': all four)"
 	@echo "               PROFILE=paper (default, days on 2 CPUs) | quick (5 seeds, fewer epochs) | smoke"
@@ -38,6 +39,12 @@ test:
 
 smoke:
 	for m in rce e2c oracle random; do rce-bench run model=$$m env=planar profile=smoke || exit 1; done
+
+# The benchmark (bench/perf.py): every part on every env takes about an hour on 2 CPUs, most
+# of it the conv nets and the profile=paper end-to-end run; BENCH_ARGS narrows it.
+BENCH_ARGS ?=
+bench:
+	rce-bench perf $(BENCH_ARGS)
 
 # Each table: the grid's size and time estimate, the sweep (resumable: rerun to finish a killed
 # one), then the table from whatever runs exist, even when some runs failed.

@@ -57,8 +57,9 @@ class E2C(LatentModel):
         z_hat = (A @ z0[..., None]).squeeze(-1) + Bu_o                  # sample of N(A mu + Bu + o, C)
         mean_hat = (A @ mu0[..., None]).squeeze(-1) + Bu_o
 
-        bce_now = bce_with_logits_sum(self.decoder(z0), x)
-        bce_next = bce_with_logits_sum(self.decoder(z_hat), x_next)
+        logits_now, logits_next = self.decoder(torch.cat([z0, z_hat])).chunk(2)  # one call, 2B rows
+        bce_now = bce_with_logits_sum(logits_now, x)
+        bce_next = bce_with_logits_sum(logits_next, x_next)
         kl_prior = kl_diag_std_normal(mu0, logvar0)
         kl_trans = kl_rank_one_to_diag(mean_hat, A, logvar0, rank_one_logabsdet(v, r), mu1, logvar1)
         total = bce_now + bce_next + kl_prior + self.kl_lambda * kl_trans

@@ -11,6 +11,8 @@
     rce-bench view RUN_DIR                 open a run's recording in the rerun viewer
     rce-bench figure3 ENV                  results/figures/figure3_ENV.png from the runs there are
     rce-bench list                         the models, envs, profiles and experiments there are
+    rce-bench perf [parts=...] [env=...]   the benchmark (make bench): throughput vs the matmul
+                                           peak, planning, data generation, end-to-end runs
 
 Bad input (an unknown name, a wrong type, an invalid value, an unwritable folder) ends with a
 one-paragraph message and exit code 2, before anything is written to results/.
@@ -271,7 +273,17 @@ def cmd_figure(args: list[str]) -> int:
     return 0
 
 
-COMMANDS = {"run": cmd_run, "sweep": cmd_sweep, "table": cmd_table, "record": cmd_record,
+def cmd_perf(args: list[str]) -> int:
+    """The benchmark (make bench): results/bench/<host>-<date>.json and a short table."""
+    from bench import perf
+
+    try:
+        return perf.main(args)
+    except perf.PerfError as err:
+        raise UsageError(str(err)) from None
+
+
+COMMANDS = {"run": cmd_run, "perf": cmd_perf, "sweep": cmd_sweep, "table": cmd_table, "record": cmd_record,
             "view": cmd_view, "figure3": cmd_figure, "list": cmd_list}
 
 

@@ -80,9 +80,14 @@ def generate(domain: Domain, n: int, seed: int) -> dict[str, np.ndarray]:
     x_next = np.empty_like(x)
     for lo in range(0, n, RENDER_CHUNK):
         hi = min(n, lo + RENDER_CHUNK)
-        prev = None if s_prev is None else s_prev[lo:hi]
-        x[lo:hi] = to_uint8(domain.observe(prev, s[lo:hi]))
-        x_next[lo:hi] = to_uint8(domain.observe(s[lo:hi], s_next[lo:hi]))
+        # each state rendered once: x_t's newest frame is x_{t+1}'s oldest (domain.observe's
+        # layout, frames oldest first; 3 renders per two-frame sample instead of 4)
+        now, after = to_uint8(domain.render(s[lo:hi])), to_uint8(domain.render(s_next[lo:hi]))
+        if s_prev is None:
+            x[lo:hi], x_next[lo:hi] = now[:, None], after[:, None]
+        else:
+            before = to_uint8(domain.render(s_prev[lo:hi]))
+            x[lo:hi], x_next[lo:hi] = np.stack([before, now], 1), np.stack([now, after], 1)
     return {"x": x, "u": u.astype(np.float32), "x_next": x_next, "s": s, "s_next": s_next}
 
 

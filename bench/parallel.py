@@ -42,6 +42,61 @@ class _Loss(nn.Module):
         return self.model.loss(batch)
 
 
+class SeedStack:
+    """N models' parameters stacked on a new first axis, their loss vmapped, one fused Adam.
+
+    Linear weights are stored transposed ([S, in, out], contiguous) and handed to the modules as
+    transposed views: the vmapped matmul's weight gradient then comes out in the parameter's
+    own layout. Stored as [S, out, in], every step paid a layout copy of each weight gradient
+    (autograd's) or of each weight (fused Adam's): 12 ms of a 50 ms five-seed planar step."""
+
+    def __init__(self, models: Sequence[LatentModel], *, lr: float, weight_decay: float,
+                 device: torch.device):
+        self.names = [name for name, _ in models[0].named_parameters()]
+        params, buffers = stack_module_state(list(models))    # {name: [S, ...]}
+        self.transposed = {k for k, v in params.items() if v.ndim == 3}
+        self.params = {k: (v.detach().transpose(1, 2) if k in self.transposed else v.detach())
+                       .contiguous().to(device).requires_grad_(True) for k, v in params.items()}
+        self.buffers = {k: v.to(device) for k, v in buffers.items()}
+        self.base = _Loss(copy.deepcopy(models[0]).to("meta"))
+        transposed = self.transposed
+
+        def loss_one(p, b, batch):
+            p = {f"model.{k}": (v.transpose(-1, -2) if k in transposed else v) for k, v in p.items()}
+            return functional_call(self.base, (p, {f"model.{k}": v for k, v in b.items()}), (batch,))
+
+        self.loss = vmap(loss_one, in_dims=(0, 0, 0), randomness="different")
+        self.opt = make_optimizer([self.params[k] for k in self.names], lr=lr,
+                                  weight_decay=weight_decay, device=device)
+
+    def begin_epoch(self, epoch: int, n_epochs: int) -> None:
+        self.base.model.begin_epoch(epoch, n_epochs)
+
+    def step(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict[str, Tensor]]:
+        """One Adam step of every seed on its batch (tensors [S, B, ...]): loss [S], terms [S]."""
+        loss, terms = self.loss(self.params, self.buffers, batch)
+        self.opt.zero_grad(set_to_none=True)
+        loss.sum().backward()                                 # seed i's gradients: d loss_i
+        self.opt.step()
+        return loss, terms
+
+    def _layout(self, name: str, t: Tensor) -> Tensor:
+        """One seed's slice of a stored tensor in the module's own layout."""
+        return t.transpose(0, 1).contiguous() if name in self.transposed else t.clone()
+
+    def seed_params(self, i: int) -> dict[str, Tensor]:
+        return {k: self._layout(k, self.params[k][i].detach()) for k in self.names}
+
+    def seed_optimizer_state(self, i: int) -> dict:
+        """Seed i's slice of the stacked Adam state: the state_dict a sequential run's Adam has."""
+        full = self.opt.state_dict()
+        state = {}
+        for key, st in full["state"].items():
+            name = self.names[key]
+            state[key] = {s: (v if s == "step" else self._layout(name, v[i])) for s, v in st.items()}
+        return {"state": state, "param_groups": full["param_groups"]}
+
+
 def train_parallel(models: Sequence[LatentModel], datasets: Sequence[Dataset],
                    generators: Sequence[torch.Generator], *, epochs: int, batch_size: int,
                    lr: float, weight_decay: float, device: torch.device, progress: bool = True,
@@ -62,18 +117,8 @@ def train_parallel(models: Sequence[LatentModel], datasets: Sequence[Dataset],
     if len(sizes) != 1:
         raise ValueError(f"the seeds' datasets differ in size ({sorted(sizes)}); they must match")
     n = sizes.pop()
-    names = [name for name, _ in models[0].named_parameters()]
-    params, buffers = stack_module_state(list(models))        # {name: [S, ...]}, leaves
-    params = {k: v.detach().to(device).requires_grad_(True) for k, v in params.items()}
-    buffers = {k: v.to(device) for k, v in buffers.items()}
-    base = _Loss(copy.deepcopy(models[0]).to("meta"))
-    prefixed = lambda d: {f"model.{k}": v for k, v in d.items()}  # noqa: E731
-
-    def loss_one(p, b, batch):
-        return functional_call(base, (prefixed(p), prefixed(b)), (batch,))
-
-    batched_loss = vmap(loss_one, in_dims=(0, 0, 0), randomness="different")
-    opt = make_optimizer([params[k] for k in names], lr=lr, weight_decay=weight_decay, device=device)
+    stack = SeedStack(models, lr=lr, weight_decay=weight_decay, device=device)
+    names, params, opt = stack.names, stack.params, stack.opt
     resident = [d.resident(device) for d in datasets]
     x = torch.stack([d.x for d in resident])                    # [S, N, C, H, W]
     u = torch.stack([d.u for d in resident])
@@ -97,7 +142,7 @@ def train_parallel(models: Sequence[LatentModel], datasets: Sequence[Dataset],
     bar = tqdm(range(first_epoch, epochs), desc=f"train x{n_seeds} seeds", unit="epoch",
                initial=first_epoch, total=epochs, disable=None if progress else True, leave=False)
     for epoch in bar:
-        base.model.begin_epoch(epoch, epochs)
+        stack.begin_epoch(epoch, epochs)
         order = torch.stack([torch.randperm(n, generator=g) for g in generators]).to(device)
         sums: dict[str, Tensor] = {}
         n_batches = 0
@@ -105,10 +150,7 @@ def train_parallel(models: Sequence[LatentModel], datasets: Sequence[Dataset],
             idx = order[:, lo : lo + batch_size]                 # [S, B]
             batch = {"x": _float(x[seed_axis, idx]), "u": u[seed_axis, idx],
                      "x_next": _float(x_next[seed_axis, idx])}
-            loss, terms = batched_loss(params, buffers, batch)  # [S], {name: [S]}
-            opt.zero_grad(set_to_none=True)
-            loss.sum().backward()                                # seed i's grads: d loss_i
-            opt.step()
+            loss, terms = stack.step(batch)                      # [S], {name: [S]}
             for k, v in {"loss": loss, **terms}.items():
                 sums[k] = sums.get(k, 0.0) + v.detach()
             n_batches += 1
@@ -135,14 +177,14 @@ def train_parallel(models: Sequence[LatentModel], datasets: Sequence[Dataset],
     results: list[TrainResult | TrainingDiverged] = []
     with torch.no_grad():
         for i, model in enumerate(models):
-            model.load_state_dict({k: params[k][i].detach().clone() for k in names}, strict=False)
+            model.load_state_dict(stack.seed_params(i), strict=False)
             model.to(device).eval()
             if i in diverged:
                 results.append(diverged[i])
                 continue
             result = TrainResult(history=histories[i], seconds=seconds)
             result.final_state = {"model": model.state_dict(),
-                                  "optimizer": _seed_optimizer_state(opt, i),
+                                  "optimizer": stack.seed_optimizer_state(i),
                                   "generator": generators[i].get_state(),
                                   "torch_rng": torch.get_rng_state(),
                                   "history": [dict(r) for r in histories[i]],
@@ -160,12 +202,3 @@ def _group_state(params, opt, generators, histories, epoch: int, seconds: float)
             "optimizer": copy.deepcopy(opt.state_dict()), "generators": [g.get_state() for g in generators],
             "torch_rng": torch.get_rng_state(), "histories": [[dict(r) for r in h] for h in histories],
             "epoch": int(epoch), "seconds": float(seconds)}
-
-
-def _seed_optimizer_state(opt: torch.optim.Optimizer, i: int) -> dict:
-    """Seed i's slice of the stacked Adam state: the state_dict a sequential run's Adam has."""
-    full = opt.state_dict()
-    state = {}
-    for key, st in full["state"].items():
-        state[key] = {name: (v if name == "step" else v[i].clone()) for name, v in st.items()}
-    return {"state": state, "param_groups": full["param_groups"]}

@@ -1,0 +1,354 @@
+"""`rce-bench perf` (`make bench`): what a run costs on this machine, as a benchmark (never a test).
+
+    rce-bench perf [parts=peak,train,parallel,plan,data,e2e] [env=planar,pendulum,cartpole,arm]
+                   [device=cpu] [threads=N] [batch=128] [seconds=2] [out=results/bench]
+
+Writes results/bench/<host>-<date>.json and prints a short table. Parts:
+- peak: the dense fp32 matmul peak (2048 x 2048, same threads), so that training is quoted as a
+  fraction of what the machine can do, not an absolute time;
+- train: samples/s of one optimizer step (forward + backward + fused Adam: bench.train.train_step,
+  the trainer's own step) of RCE and E2C at the paper's architecture, at `batch` and at the paper
+  profile's batch size; FLOPs per sample counted by torch's FlopCounterMode from the matmul and
+  conv shapes of one forward + backward (the optimizer's elementwise work is not counted);
+- parallel: 5 seeds in one process (bench.parallel.SeedStack, the vmapped step train.parallel_seeds
+  runs) against the same 5 seeds one after another, at the paper profile's batch size;
+- plan: the receding-horizon iLQR of one episode (T, mpc_horizon and ilqr_iters of the quick and
+  paper profiles) and of 20 episodes batched, with the RCE model at the paper's architecture
+  (untrained weights: iLQR runs a fixed number of iterations, so the cost per episode does not
+  depend on what the model learned), and the oracle on the true dynamics; per MPC step too;
+- data: dataset generation (MuJoCo rendering included): frames rendered per second, seconds per
+  1000 samples;
+- e2e: wall time of `rce-bench run model=rce env=planar` at profile quick and paper (subprocesses,
+  so start-up, data, training, evaluation, planning and the recording are all in it).
+"""
+from __future__ import annotations
+
+import json
+import os
+import platform
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from datetime import date
+from pathlib import Path
+
+PARTS = ("peak", "train", "parallel", "plan", "data", "e2e")
+ENVS = ("planar", "pendulum", "cartpole", "arm")
+OPTIONS = {"parts": ",".join(PARTS), "env": ",".join(ENVS), "device": "cpu", "threads": "0",
+           "batch": "128", "seconds": "2", "out": "results/bench", "seeds": "5"}
+
+
+class PerfError(ValueError):
+    """Bad `rce-bench perf` input; the message says what is valid."""
+
+
+def parse(args: list[str]) -> dict:
+    opts = dict(OPTIONS)
+    for arg in args:
+        key, sep, value = arg.partition("=")
+        if not sep or key not in OPTIONS:
+            raise PerfError(f"unknown option {arg!r}; valid: "
+                            + ", ".join(f"{k}=... (default {v})" for k, v in OPTIONS.items()))
+        opts[key] = value
+    for key, valid in (("parts", PARTS), ("env", ENVS)):
+        chosen = [v for v in opts[key].split(",") if v]
+        bad = [v for v in chosen if v not in valid]
+        if bad or not chosen:
+            raise PerfError(f"unknown {key} {','.join(bad) or '(none)'!r}; valid: {', '.join(valid)}")
+        opts[key] = chosen
+    if opts["device"] not in ("cpu", "cuda"):
+        raise PerfError(f"invalid device {opts['device']!r}; valid: cpu, cuda")
+    for key, lo in (("threads", 0), ("batch", 1), ("seeds", 2)):
+        try:
+            opts[key] = int(opts[key])
+            assert opts[key] >= lo
+        except (ValueError, AssertionError):
+            raise PerfError(f"invalid {key} {opts[key]!r}; valid: an integer >= {lo}") from None
+    try:
+        opts["seconds"] = float(opts["seconds"])
+        assert opts["seconds"] > 0
+    except (ValueError, AssertionError):
+        raise PerfError(f"invalid seconds {opts['seconds']!r}; valid: a number > 0") from None
+    return opts
+
+
+# --- helpers -------------------------------------------------------------------------------------
+
+def _cfg(overrides: list[str]):
+    from bench.cli import compose
+
+    return compose(overrides)
+
+
+def _sync(device) -> None:
+    import torch
+
+    if device.type == "cuda":
+        torch.cuda.synchronize()
+
+
+def timed(fn, device, seconds: float, min_calls: int = 3, warmup: int = 2) -> tuple[float, int]:
+    """Best-of-blocks seconds per call of fn(): warm-up calls, then blocks of calls until
+    `seconds` have passed (at least min_calls calls in all); the fastest block's mean."""
+    for _ in range(warmup):
+        fn()
+    _sync(device)
+    best, calls, start = float("inf"), 0, time.perf_counter()
+    block = 1
+    while calls < min_calls or time.perf_counter() - start < seconds:
+        t0 = time.perf_counter()
+        for _ in range(block):
+            fn()
+        _sync(device)
+        dt = (time.perf_counter() - t0) / block
+        best, calls = min(best, dt), calls + block
+        if dt * block < 0.05:   # short calls: time them in longer blocks
+            block *= 2
+    return best, calls
+
+
+def matmul_peak(device, seconds: float, n: int = 2048) -> dict:
+    import torch
+
+    a, b = (torch.randn(n, n, device=device) for _ in range(2))
+    per_call, calls = timed(lambda: a @ b, device, seconds)
+    return {"n": n, "gflops": 2 * n**3 / per_call / 1e9, "calls": calls}
+
+
+def _random_data(domain, n: int, device):
+    import torch
+
+    from bench.data import Dataset
+
+    g = torch.Generator().manual_seed(0)
+    x = torch.randint(0, 256, (n, *domain.obs_shape), generator=g, dtype=torch.uint8)
+    x_next = torch.randint(0, 256, (n, *domain.obs_shape), generator=g, dtype=torch.uint8)
+    u = torch.rand(n, domain.action_dim, generator=g)
+    s = torch.zeros(n, 1, dtype=torch.float64)
+    return Dataset(x=x, u=u, x_next=x_next, s=s, s_next=s).resident(device)
+
+
+def _domain_and_model(env: str, model: str, device, profile: str = "paper"):
+    import torch
+    from omegaconf import OmegaConf
+
+    from bench.domains import build_domain
+    from bench.models import build_model
+
+    cfg = _cfg([f"model={model}", f"env={env}", f"profile={profile}"])
+    domain = build_domain(env, OmegaConf.to_container(cfg.env.physics), 0.0)
+    torch.manual_seed(0)
+    return cfg, domain, build_model(cfg, domain, device)
+
+
+# --- parts ---------------------------------------------------------------------------------------
+
+def bench_train(env: str, model_name: str, batch: int, device, seconds: float) -> dict:
+    import torch
+    from torch.utils.flop_counter import FlopCounterMode
+
+    from bench.train import make_optimizer, train_step
+
+    cfg, domain, model = _domain_and_model(env, model_name, device)
+    data = _random_data(domain, max(4 * batch, 256), device)
+    opt = make_optimizer(model.parameters(), lr=cfg.profile.lr,
+                         weight_decay=cfg.profile.weight_decay, device=device)
+    g = torch.Generator().manual_seed(1)
+    idx = [torch.randint(0, len(data), (batch,), generator=g) for _ in range(8)]
+    batches = [data.batch(i, device) for i in idx]
+    with FlopCounterMode(display=False) as counter:
+        loss, _ = model.loss(batches[0])
+        loss.backward()
+    flops = counter.get_total_flops() / batch
+    k = iter(range(10**9))
+    per_step, steps = timed(lambda: train_step(model.loss, opt, batches[next(k) % 8]), device, seconds)
+    return {"env": env, "model": model_name, "batch": batch, "step_ms": per_step * 1e3,
+            "samples_per_s": batch / per_step, "mflop_per_sample": flops / 1e6,
+            "gflops": flops * batch / per_step / 1e9, "steps": steps}
+
+
+def bench_parallel(env: str, model_name: str, n_seeds: int, batch: int, device, seconds: float) -> dict:
+    import torch
+
+    from bench.models import build_model
+    from bench.parallel import SeedStack
+    from bench.train import make_optimizer, train_step
+
+    cfg, domain, _ = _domain_and_model(env, model_name, device)
+    models = []
+    for seed in range(n_seeds):
+        torch.manual_seed(seed)
+        models.append(build_model(cfg, domain, device))
+    data = _random_data(domain, max(4 * batch, 256), device)
+    g = torch.Generator().manual_seed(1)
+    idx = [torch.randint(0, len(data), (n_seeds, batch), generator=g) for _ in range(4)]
+    stacked = [{k: torch.stack([v[i] for i in range(n_seeds)]) for k, v in
+                {"x": data.x[b], "u": data.u[b], "x_next": data.x_next[b]}.items()} for b in idx]
+    stacked = [{k: (v.float().div_(255.0) if v.dtype == torch.uint8 else v) for k, v in s.items()}
+               for s in stacked]
+    stack = SeedStack(models, lr=cfg.profile.lr, weight_decay=cfg.profile.weight_decay, device=device)
+    k = iter(range(10**9))
+    per_group, _ = timed(lambda: stack.step(stacked[next(k) % 4]), device, seconds)
+    opts = [make_optimizer(m.parameters(), lr=cfg.profile.lr, weight_decay=cfg.profile.weight_decay,
+                           device=device) for m in models]
+    singles = [data.batch(b[0], device) for b in idx]
+
+    def one_step_each():   # the 5 sequential runs' work for the same samples
+        j = next(k) % 4
+        for m, o in zip(models, opts):
+            train_step(m.loss, o, singles[j])
+
+    per_sequential, _ = timed(one_step_each, device, seconds)
+    return {"env": env, "model": model_name, "seeds": n_seeds, "batch": batch,
+            "parallel_samples_per_s": n_seeds * batch / per_group,
+            "sequential_samples_per_s": n_seeds * batch / per_sequential,
+            "speedup": per_sequential / per_group}
+
+
+def bench_plan(env: str, model_name: str, profile: str, episodes: int, device) -> dict:
+    import torch
+
+    from bench.config import derived_sizes
+    from bench.models import MODELS
+    from bench.runner import plan_episode
+
+    cfg, domain, model = _domain_and_model(env, model_name, device, profile)
+    cfg.plan.episodes = episodes
+    sizes = derived_sizes(cfg)
+    entry = MODELS.get(model_name)
+    t0 = time.perf_counter()
+    episode, _ = plan_episode(cfg, domain, entry, model, torch.Generator().manual_seed(0), device)
+    seconds = time.perf_counter() - t0
+    return {"env": env, "model": model_name, "profile": profile, "episodes": episodes,
+            "T": sizes.T, "mpc_horizon": sizes.mpc_horizon, "ilqr_iters": cfg.profile.ilqr_iters,
+            "seconds": seconds, "seconds_per_mpc_step": seconds / sizes.T,
+            "success": float(episode.success.mean())}
+
+
+def bench_data(env: str, n: int) -> dict:
+    from omegaconf import OmegaConf
+
+    from bench.data import generate
+    from bench.domains import build_domain
+
+    cfg = _cfg([f"env={env}"])
+    domain = build_domain(env, OmegaConf.to_container(cfg.env.physics), 1.0)
+    frames = []
+    render = domain.render
+    domain.render = lambda s, **kw: (frames.append(len(s)), render(s, **kw))[1]
+    generate(domain, 16, 0)                            # warm-up: the renderer's context
+    frames.clear()
+    t0 = time.perf_counter()
+    generate(domain, n, 1)
+    seconds = time.perf_counter() - t0
+    side = domain.obs_shape[-1]
+    return {"env": env, "samples": n, "image": f"{side}x{side}", "frames": sum(frames),
+            "frames_per_s": sum(frames) / seconds, "seconds_per_1000": seconds * 1000 / n}
+
+
+def bench_e2e(profile: str, device: str, threads: int) -> dict:
+    with tempfile.TemporaryDirectory(prefix="rce-perf-") as tmp:
+        cmd = [sys.executable, "-m", "bench.cli", "run", "model=rce", "env=planar",
+               f"profile={profile}", f"results_dir={tmp}", "progress=false", f"device={device}",
+               f"threads={threads}"]
+        t0 = time.perf_counter()
+        out = subprocess.run(cmd, capture_output=True, text=True)
+        seconds = time.perf_counter() - t0
+        metrics = {}
+        path = Path(tmp) / "runs" / "planar" / "rce" / "noise=0" / "seed=0" / "metrics.json"
+        if path.exists():
+            metrics = json.loads(path.read_text())
+    return {"profile": profile, "wall_seconds": seconds, "returncode": out.returncode,
+            **{k: metrics.get(k) for k in ("train_seconds", "plan_seconds", "data_seconds",
+                                           "success", "recon_loss")},
+            **({"error": out.stderr[-500:]} if out.returncode else {})}
+
+
+# --- the command ---------------------------------------------------------------------------------
+
+def run(opts: dict, stream=None) -> dict:
+    import torch
+
+    stream = stream or sys.stdout
+    threads = opts["threads"] or os.cpu_count() or 1
+    torch.set_num_threads(threads)
+    device = torch.device(opts["device"])
+    if device.type == "cuda" and not torch.cuda.is_available():
+        raise PerfError("device=cuda, but torch sees no CUDA GPU here; valid: device=cpu")
+    report = {"host": socket.gethostname(), "date": date.today().isoformat(),
+              "device": opts["device"], "threads": threads, "torch": torch.__version__,
+              "cpu": platform.processor() or platform.machine(), "cores": os.cpu_count(),
+              "options": {k: v for k, v in opts.items()}}
+    if device.type == "cuda":
+        report["gpu"] = torch.cuda.get_device_name()
+    say = lambda line: print(line, file=stream, flush=True)  # noqa: E731
+    parts, envs, secs = opts["parts"], opts["env"], opts["seconds"]
+    peak = None
+    if "peak" in parts or "train" in parts:
+        report["peak"] = matmul_peak(device, secs)
+        peak = report["peak"]["gflops"]
+        say(f"matmul peak (fp32, {threads} threads): {peak:.0f} GFLOP/s")
+    if "train" in parts:
+        report["train"] = []
+        for env in envs:
+            cfg = _cfg([f"env={env}", "profile=paper"])
+            for batch in dict.fromkeys([opts["batch"], int(cfg.profile.batch_size)]):
+                for model in ("rce", "e2c"):
+                    r = bench_train(env, model, batch, device, secs)
+                    r["fraction_of_peak"] = r["gflops"] / peak
+                    report["train"].append(r)
+                    say(f"train {env:8s} {model} batch {batch:3d}: {r['samples_per_s']:8.0f} samples/s, "
+                        f"{r['mflop_per_sample']:7.1f} MFLOP/sample, {r['gflops']:6.1f} GFLOP/s "
+                        f"= {100 * r['fraction_of_peak']:4.1f}% of peak ({r['step_ms']:.1f} ms/step)")
+    if "parallel" in parts:
+        report["parallel"] = []
+        for env in [e for e in envs if e in ("planar", "pendulum")] or envs[:1]:
+            batch = int(_cfg([f"env={env}", "profile=paper"]).profile.batch_size)
+            for model in ("rce", "e2c"):
+                r = bench_parallel(env, model, opts["seeds"], batch, device, secs)
+                report["parallel"].append(r)
+                say(f"parallel {env:8s} {model} {r['seeds']} seeds batch {batch}: "
+                    f"{r['parallel_samples_per_s']:7.0f} samples/s vs {r['sequential_samples_per_s']:7.0f} "
+                    f"sequential = x{r['speedup']:.2f}")
+    if "plan" in parts:
+        report["plan"] = []
+        for env in envs:
+            for model, profiles in (("rce", ("quick", "paper")), ("oracle", ("quick",))):
+                for profile in profiles:
+                    for episodes in (1, 20):
+                        r = bench_plan(env, model, profile, episodes, device)
+                        report["plan"].append(r)
+                        say(f"plan {env:8s} {model:6s} {profile:5s} {episodes:2d} episode(s) "
+                            f"T={r['T']} H={r['mpc_horizon']} iters={r['ilqr_iters']}: "
+                            f"{r['seconds']:6.2f} s ({1e3 * r['seconds_per_mpc_step']:.1f} ms per MPC step)")
+    if "data" in parts:
+        report["data"] = []
+        for env in envs:
+            r = bench_data(env, 1000 if env in ("planar", "pendulum") else 300)
+            report["data"].append(r)
+            say(f"data {env:8s} {r['image']:7s}: {r['frames_per_s']:7.0f} frames/s, "
+                f"{r['seconds_per_1000']:.2f} s per 1000 samples")
+    if "e2e" in parts:
+        report["e2e"] = []
+        for profile in ("quick", "paper"):
+            say(f"e2e planar rce profile={profile}: running (the paper profile takes a while) ...")
+            r = bench_e2e(profile, opts["device"], threads)
+            report["e2e"].append(r)
+            say(f"e2e planar rce profile={profile}: {r['wall_seconds']:.0f} s wall "
+                f"(train {r['train_seconds'] or 0:.0f} s, plan {r['plan_seconds'] or 0:.1f} s)"
+                + (f" FAILED: {r.get('error')}" if r["returncode"] else ""))
+    out_dir = Path(opts["out"])
+    out_dir.mkdir(parents=True, exist_ok=True)
+    path = out_dir / f"{report['host']}-{report['date']}.json"
+    from bench.io import atomic_write_json
+
+    atomic_write_json(path, report)
+    say(f"-> {path}")
+    return report
+
+
+def main(args: list[str]) -> int:
+    run(parse(args))
+    return 0
