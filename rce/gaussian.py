@@ -11,6 +11,18 @@ import torch
 from torch import Tensor
 
 LOG_2PI = math.log(2.0 * math.pi)
+LOGVAR_LIMIT = 10.0  # encoders' log-variances lie in (-10, 10): variances in (4.5e-5, 2.2e4)
+
+
+def bounded_logvar(raw: Tensor, limit: float = LOGVAR_LIMIT) -> Tensor:
+    """An encoder's log-variance head: limit * tanh(raw / limit), part of the architecture.
+
+    exp(logvar) and exp(-logvar) enter the KL, entropy and log-density terms; an unbounded
+    linear head lets one bad step overflow them to Inf (and the loss to NaN). The soft bound is
+    smooth and strictly increasing, so gradients never vanish abruptly as at a clamp, and it is
+    nearly the identity where encoders live (|raw| <= 3: within 3%).
+    """
+    return limit * torch.tanh(raw / limit)
 
 
 def reparameterize(mean: Tensor, logvar: Tensor, eps: Tensor | None = None) -> Tensor:

@@ -4,7 +4,14 @@ from __future__ import annotations
 import torch
 from torch import Tensor, nn
 
-from rce.gaussian import bce_with_logits_sum, entropy_diag, kl_diag, log_prob_diag, reparameterize
+from rce.gaussian import (
+    bce_with_logits_sum,
+    bounded_logvar,
+    entropy_diag,
+    kl_diag,
+    log_prob_diag,
+    reparameterize,
+)
 from rce.latent import Batch, LatentModel
 from rce.linalg import rank_one_apply, rank_one_inverse
 from rce.networks import (
@@ -33,7 +40,7 @@ class BackwardEncoder(nn.Module):
 
     def forward(self, x: Tensor, z_next: Tensor) -> tuple[Tensor, Tensor]:
         out = self.head(torch.cat([self.from_x(x), self.from_z(z_next)], dim=-1))
-        return out[:, : self.n_z], out[:, self.n_z :]
+        return out[:, : self.n_z], bounded_logvar(out[:, self.n_z :])
 
 
 class LinearizationNet(nn.Module):

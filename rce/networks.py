@@ -1,6 +1,7 @@
 """Encoder/decoder builders shared by every model, sized from the domain's config.
 
-Encoder: diagonal Gaussian q(z|x) = N(mu(x), diag exp(logvar(x))). Decoder: Bernoulli logits.
+Encoder: diagonal Gaussian q(z|x) = N(mu(x), diag exp(logvar(x))), logvar softly bounded to
+(-10, 10) (rce.gaussian.bounded_logvar). Decoder: Bernoulli logits.
 The architectures are the paper's appendix ("Implementation"): MLPs (planar, pendulum) or conv
 stacks (cartpole, arm), laid out by the env config's `net` section; `width_scale` shrinks hidden
 layers and conv channels for smoke runs.
@@ -11,6 +12,8 @@ from typing import Callable, Sequence
 
 import torch
 from torch import Tensor, nn
+
+from rce.gaussian import bounded_logvar
 
 
 KINDS = ("mlp", "conv")
@@ -40,7 +43,7 @@ class GaussianEncoder(nn.Module):
 
     def forward(self, x: Tensor) -> tuple[Tensor, Tensor]:
         out = self.body(x)
-        return out[:, : self.n_z], out[:, self.n_z :]
+        return out[:, : self.n_z], bounded_logvar(out[:, self.n_z :])
 
 
 class BernoulliDecoder(nn.Module):

@@ -82,3 +82,30 @@ def test_bce_sums_over_pixels():
     p = torch.sigmoid(logits)
     ref = -(target * torch.log(p) + (1 - target) * torch.log(1 - p)).flatten(1).sum(-1)
     assert torch.allclose(bce_with_logits_sum(logits, target), ref, atol=1e-5)
+
+
+def test_encoder_log_variances_are_bounded_by_design():
+    """Huge encoder outputs give log-variances inside (-limit, limit), so exp(+-logvar) in the
+    loss stays finite; small ones are nearly unchanged (a soft bound, not a clamp)."""
+    from omegaconf import OmegaConf
+
+    from rce.gaussian import LOGVAR_LIMIT, bounded_logvar
+    from rce.model import RCE
+
+    raw = torch.tensor([-1e6, -50.0, -3.0, 0.0, 3.0, 50.0, 1e6])
+    out = bounded_logvar(raw)
+    assert (out.abs() < LOGVAR_LIMIT + 1e-6).all() and torch.all(out[1:] >= out[:-1])
+    assert torch.allclose(out[2:5], raw[2:5], rtol=0.031)
+    raw.requires_grad_(True)
+    bounded_logvar(raw).sum().backward()
+    assert (raw.grad[1:-1] > 0).all()                  # no flat region short of the limit
+    net = OmegaConf.create({"kind": "mlp", "encoder_hidden": [8], "decoder_hidden": [8]})
+    tr = OmegaConf.create({"l1": 8, "l2": 4, "l3": 8, "l5": 8, "l6": 8})
+    model = RCE(obs_shape=(1, 4, 4), n_u=1, n_z=2, net=net, transition=tr)
+    with torch.no_grad():
+        for p in model.parameters():
+            p.mul_(1e4)                               # an exploded network
+    x = torch.rand(16, 1, 4, 4)
+    for logvar in (model.encoder(x)[1], model.backward_encoder(x, torch.randn(16, 2))[1]):
+        assert (logvar.abs() <= LOGVAR_LIMIT).all()
+        assert torch.isfinite(torch.exp(logvar)).all() and torch.isfinite(torch.exp(-logvar)).all()
