@@ -1,0 +1,52 @@
+"""rce-bench perf runs and writes its report (the numbers themselves are a benchmark, not a test)."""
+from __future__ import annotations
+
+import io
+import json
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is imported (by bench or directly)
+
+import pytest
+import torch
+
+from bench import perf
+
+
+def test_bad_options_say_what_is_valid():
+    for args, expected in ((["bogus=1"], "unknown option 'bogus=1'"),
+                           (["parts=train,fly"], "unknown parts 'fly'"),
+                           (["env=mars"], "valid: planar, pendulum, cartpole, arm"),
+                           (["threads=-1"], "invalid threads"), (["seconds=0"], "invalid seconds")):
+        with pytest.raises(perf.PerfError, match=expected):
+            perf.parse(args)
+
+
+def test_report_has_every_measured_part(tmp_path):
+    previous = torch.get_num_threads()
+    try:
+        opts = perf.parse(["parts=peak,train,parallel,data", "env=planar", "seconds=0.01",
+                           "threads=1", "batch=16", "seeds=2", f"out={tmp_path}"])
+        out = io.StringIO()
+        report = perf.run(opts, out)
+    finally:
+        torch.set_num_threads(previous)
+    written = json.loads(next(tmp_path.glob("*.json")).read_text())
+    assert written["peak"]["gflops"] == pytest.approx(report["peak"]["gflops"])
+    assert written["peak"]["gflops"] > 0
+    trains = {(r["model"], r["batch"]): r for r in written["train"]}
+    assert set(trains) == {("rce", 16), ("e2c", 16), ("rce", 32), ("e2c", 32)}
+    for r in trains.values():
+        # FLOPs counted from the layer shapes: the planar MLPs do > 2 x 1600 x 300 per sample
+        assert r["mflop_per_sample"] > 2 * 2 * 1600 * 300 / 1e6 and r["samples_per_s"] > 0
+        assert r["fraction_of_peak"] == pytest.approx(r["gflops"] / written["peak"]["gflops"])
+    assert {r["model"] for r in written["parallel"]} == {"rce", "e2c"}
+    assert all(r["speedup"] > 0 and r["seeds"] == 2 for r in written["parallel"])
+    (data,) = written["data"]
+    assert data["frames"] == 2 * 1000   # planar: one frame per observation, x_t and x_{t+1}
+    assert "matmul peak" in out.getvalue() and "frames/s" in out.getvalue()
+
+
+def test_planning_timing_runs_the_runners_planner():
+    r = perf.bench_plan("planar", "oracle", "smoke", 2, torch.device("cpu"))
+    assert r["episodes"] == 2 and r["T"] == 8 and r["seconds"] > 0 and 0.0 <= r["success"] <= 1.0
