@@ -1,7 +1,8 @@
 """`rce-bench perf` (`make bench`): what a run costs on this machine, as a benchmark (never a test).
 
     rce-bench perf [parts=peak,train,parallel,plan,data,e2e] [env=planar,pendulum,cartpole,arm]
-                   [device=cpu] [threads=N] [batch=128] [seconds=2] [out=results/bench]
+                   [device=cpu] [threads=N] [batch=128] [seconds=2] [seeds=5] [e2e=quick,paper]
+                   [out=results/bench]
 
 Writes results/bench/<host>-<date>.json and prints a short table. Parts:
 - peak: the dense fp32 matmul peak (2048 x 2048, same threads), so that training is quoted as a
@@ -37,7 +38,8 @@ from pathlib import Path
 PARTS = ("peak", "train", "parallel", "plan", "data", "e2e")
 ENVS = ("planar", "pendulum", "cartpole", "arm")
 OPTIONS = {"parts": ",".join(PARTS), "env": ",".join(ENVS), "device": "cpu", "threads": "0",
-           "batch": "128", "seconds": "2", "out": "results/bench", "seeds": "5"}
+           "batch": "128", "seconds": "2", "out": "results/bench", "seeds": "5",
+           "e2e": "quick,paper"}
 
 
 class PerfError(ValueError):
@@ -52,7 +54,7 @@ def parse(args: list[str]) -> dict:
             raise PerfError(f"unknown option {arg!r}; valid: "
                             + ", ".join(f"{k}=... (default {v})" for k, v in OPTIONS.items()))
         opts[key] = value
-    for key, valid in (("parts", PARTS), ("env", ENVS)):
+    for key, valid in (("parts", PARTS), ("env", ENVS), ("e2e", ("smoke", "quick", "paper"))):
         chosen = [v for v in opts[key].split(",") if v]
         bad = [v for v in chosen if v not in valid]
         if bad or not chosen:
@@ -191,16 +193,12 @@ def bench_parallel(env: str, model_name: str, n_seeds: int, batch: int, device, 
     stack = SeedStack(models, lr=cfg.profile.lr, weight_decay=cfg.profile.weight_decay, device=device)
     k = iter(range(10**9))
     per_group, _ = timed(lambda: stack.step(stacked[next(k) % 4]), device, seconds)
-    opts = [make_optimizer(m.parameters(), lr=cfg.profile.lr, weight_decay=cfg.profile.weight_decay,
-                           device=device) for m in models]
+    # N sequential runs: one model trained on its own, N times over (the same throughput)
+    opt = make_optimizer(models[0].parameters(), lr=cfg.profile.lr,
+                         weight_decay=cfg.profile.weight_decay, device=device)
     singles = [data.batch(b[0], device) for b in idx]
-
-    def one_step_each():   # the 5 sequential runs' work for the same samples
-        j = next(k) % 4
-        for m, o in zip(models, opts):
-            train_step(m.loss, o, singles[j])
-
-    per_sequential, _ = timed(one_step_each, device, seconds)
+    per_step, _ = timed(lambda: train_step(models[0].loss, opt, singles[next(k) % 4]), device, seconds)
+    per_sequential = n_seeds * per_step
     return {"env": env, "model": model_name, "seeds": n_seeds, "batch": batch,
             "parallel_samples_per_s": n_seeds * batch / per_group,
             "sequential_samples_per_s": n_seeds * batch / per_sequential,
@@ -332,7 +330,7 @@ def run(opts: dict, stream=None) -> dict:
                 f"{r['seconds_per_1000']:.2f} s per 1000 samples")
     if "e2e" in parts:
         report["e2e"] = []
-        for profile in ("quick", "paper"):
+        for profile in opts["e2e"]:
             say(f"e2e planar rce profile={profile}: running (the paper profile takes a while) ...")
             r = bench_e2e(profile, opts["device"], threads)
             report["e2e"].append(r)
@@ -344,9 +342,27 @@ def run(opts: dict, stream=None) -> dict:
     path = out_dir / f"{report['host']}-{report['date']}.json"
     from bench.io import atomic_write_json
 
+    report = merged(path, report)
     atomic_write_json(path, report)
     say(f"-> {path}")
     return report
+
+
+def merged(path: Path, report: dict) -> dict:
+    """This run's parts over those of an earlier report of the same host and day (a run of
+    parts=plan keeps the training numbers measured before it); each part notes its options."""
+    for part in PARTS:
+        if part in report:
+            report.setdefault("measured_with", {})[part] = {
+                "threads": report["threads"], "date": report["date"],
+                **{k: report["options"][k] for k in ("device", "seconds", "batch", "seeds")}}
+    try:
+        old = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return report
+    out = {**old, **{k: v for k, v in report.items() if k not in ("measured_with",)}}
+    out["measured_with"] = {**old.get("measured_with", {}), **report.get("measured_with", {})}
+    return out
 
 
 def main(args: list[str]) -> int:
