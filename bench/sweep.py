@@ -284,8 +284,7 @@ class Progress(threading.Thread):
         # a run to do is finished when its metrics.json is new: an older one (a failed run that
         # is being retried, a run redone with overwrite=true) does not count
         self.initial = {r: _stamp(r.path(sweep.results_dir)) for r in sweep.todo}
-        self.first_done: float | None = None    # when this sweep's first run finished
-        self.last_done: float | None = None
+        self.seconds: dict[str, list[float]] = {}  # model -> measured seconds of this sweep's runs
 
     def poll(self) -> bool:
         """Look for newly finished runs; True if there were any."""
@@ -298,10 +297,9 @@ class Progress(threading.Thread):
             if stamp is not None and stamp != initial:
                 metrics = read_metrics(path) or {}
                 self.finished[run] = metrics.get("status", "?")
+                self.seconds.setdefault(run.model, []).append(sum(
+                    float(metrics.get(k) or 0.0) for k in ("train_seconds", "plan_seconds", "data_seconds")))
                 new = True
-        if new:
-            self.last_done = time.monotonic()
-            self.first_done = self.first_done or self.last_done
         return new
 
     def line(self) -> str:
@@ -312,16 +310,25 @@ class Progress(threading.Thread):
         remaining = total - done
         if remaining == 0:
             eta = "0s"
-        elif now >= 2 and self.last_done > self.first_done:
-            # the pace since the first run of this sweep finished (start-up excluded)
-            eta = format_duration((self.last_done - self.first_done) / (now - 1) * remaining)
+        elif now:
+            eta = format_duration(self.remaining_seconds())
         else:
             estimate = self.sweep.estimate_seconds() * remaining / max(1, len(self.sweep.todo))
-            eta = format_duration(max(0.0, estimate - (0.0 if now else elapsed))) + " (estimate)"
+            eta = format_duration(max(0.0, estimate - elapsed)) + " (estimate)"
         return (f"[{self.sweep.name}] {done}/{total} runs done"
                 + (f" ({len(self.before)} before this sweep)" if self.before else "")
                 + (f", {failed} failed" if failed else "")
                 + f", elapsed {format_duration(elapsed)}, ETA {eta}")
+
+    def remaining_seconds(self) -> float:
+        """The runs not finished yet, each at its model's mean measured time in this sweep (the
+        plan's per-run figure for models with none finished yet), `parallel` at a time. The
+        pace between finishes would mislead: parallel jobs finish in bursts, and a grid's
+        learned runs take minutes where its reference runs take seconds."""
+        left = [r for r in self.sweep.runs if r not in self.finished]
+        per_run = {m: sum(v) / len(v) for m, v in self.seconds.items() if v}
+        total = sum(per_run.get(r.model, self.sweep.seconds_per_run.get(r.model, 0.0)) for r in left)
+        return total / max(1, min(self.sweep.parallel, len(left)))
 
     def run(self) -> None:
         last = time.monotonic()

@@ -1,4 +1,5 @@
 """Sweeps through the real CLI: joblib and submitit_local launchers, a kill midway and a rerun."""
+import io
 import json
 import os
 import signal
@@ -146,3 +147,20 @@ def test_parallel_seeds_group_the_learned_models_seeds(tmp_path):
     gaps = [*overrides, "seed=0,3"]
     with pytest.raises(ValueError, match="consecutive seeds"):
         sweep.launches(sweep.plan(compose(sweep.fixed_overrides(gaps), hydra_node=True), gaps), gaps)
+
+
+def test_eta_counts_each_remaining_run_at_its_models_measured_time(tmp_path):
+    runs = [sweep.RunKey("planar", m, 0.0, s) for m in ("rce", "oracle") for s in range(4)]
+    plan = sweep.Plan(name="t", env="planar", profile="quick", results_dir=str(tmp_path), runs=runs,
+                      seconds_per_run={"rce": 100.0, "oracle": 10.0}, parallel=2)
+    progress = sweep.Progress(plan, stream=io.StringIO())
+    assert "(estimate)" in progress.line()
+    for run, seconds in ((runs[0], 150.0), (runs[1], 170.0)):   # two rce runs finish together
+        path = run.path(tmp_path)
+        path.mkdir(parents=True)
+        (path / "metrics.json").write_text(json.dumps(
+            {"status": "ok", "train_seconds": seconds - 1.0, "plan_seconds": 1.0}))
+    assert progress.poll()
+    # left: 2 rce at their measured mean 160 s, 4 oracle at the plan's 10 s; 2 at a time
+    assert progress.remaining_seconds() == pytest.approx((2 * 160.0 + 4 * 10.0) / 2)
+    assert "2/8 runs done" in progress.line() and "ETA 3m00s" in progress.line()
