@@ -40,7 +40,7 @@ test:
 smoke:
 	for m in rce e2c oracle random; do rce-bench run model=$$m env=planar profile=smoke || exit 1; done
 
-# The benchmark (bench/perf.py): every part on every env takes about an hour on 2 CPUs, most
+# The benchmark (bench/perf.py): every part on every env takes about half an hour on 2 CPUs, most
 # of it the conv nets and the profile=paper end-to-end run; BENCH_ARGS narrows it.
 BENCH_ARGS ?=
 bench:

@@ -26,17 +26,17 @@ CONF_DIR = Path(__file__).resolve().parent.parent / "conf"
 
 # Rough seconds per run, used for a (profile, env, model) until runs of that profile and env have
 # finished here (their measured train + plan + data seconds then replace these). All on this
-# 2-core CPU machine, 2 parallel jobs of 1 torch thread each, while other work shared the cores:
+# 2-core CPU machine, 2 parallel jobs of 1 torch thread each:
 # - smoke: measured sweeps (make table1..table4 PROFILE=smoke);
-# - quick planar: measured full runs (rce 260 s, e2c 280 s, oracle 22 s);
-# - quick pendulum, cartpole, arm: planar's x the measured ratio of one epoch's training time
-#   (forward + backward + Adam at the quick profile's sizes: x5, x250 and x2300; the conv nets
-#   of cartpole and arm on 80x80 and 128x128 frames are what a GPU is for);
+# - quick planar: measured (make table1 PROFILE=quick: rce ~140 s, e2c ~155 s per run);
+# - quick pendulum: measured (~10 min per run); cartpole, arm: planar's x the ratio of `make bench`
+#   training throughputs at batch 32 and the sample counts (x ~170 and ~1500: the conv nets of
+#   cartpole and arm on 80x80 and 128x128 frames are what a GPU is for);
 # - paper: quick x 5 (500 epochs instead of 100); estimates, not measurements.
 LEARNED_SECONDS = {
     "smoke": {"planar": 1.0, "pendulum": 2.0, "cartpole": 10.0, "arm": 35.0},
-    "quick": {"planar": 270.0, "pendulum": 1400.0, "cartpole": 70000.0, "arm": 620000.0},
-    "paper": {"planar": 1350.0, "pendulum": 7000.0, "cartpole": 350000.0, "arm": 3100000.0},
+    "quick": {"planar": 150.0, "pendulum": 600.0, "cartpole": 25000.0, "arm": 110000.0},
+    "paper": {"planar": 750.0, "pendulum": 3000.0, "cartpole": 125000.0, "arm": 550000.0},
 }
 # oracle and random on planar (T = 40); other domains x T / 40. paper: 10 iLQR iterations, x 2.
 REFERENCE_SECONDS = {
