@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import sys
 import threading
 import time
@@ -392,13 +393,22 @@ def run(sweep: Plan, overrides: list[str], stream: TextIO | None = None) -> int:
     monitor = Progress(sweep, stream)
     monitor.start()
     error = None
+    # SIGTERM (kill, a scheduler's stop) as an interrupt: joblib then aborts and kills its
+    # workers; left alone, SIGTERM ended this process and orphaned the workers mid-run
+    previous = signal.signal(signal.SIGTERM, _interrupt)
     try:
         for batch in batches:
             try:
                 launch(batch)
             except SystemExit as exit_:   # hydra.main reports a failed job, then exits
                 error = exit_.code
+    except KeyboardInterrupt:
+        monitor.stop()
+        print(f"[{sweep.name}] interrupted: {len(monitor.finished)}/{len(sweep.runs)} runs done; "
+              f"the same command does the rest", file=stream, flush=True)
+        raise
     finally:
+        signal.signal(signal.SIGTERM, previous)
         monitor.stop()
     print(f"[{sweep.name}] finished: {len(monitor.finished)}/{len(sweep.runs)} runs done in "
           f"{format_duration(time.monotonic() - monitor.start_time)}", file=stream, flush=True)
@@ -412,6 +422,10 @@ def run(sweep: Plan, overrides: list[str], stream: TextIO | None = None) -> int:
               f"does only what is missing): " + ", ".join(_short(r) for r in missing[:10]),
               file=stream, flush=True)
     return 0 if not failed and not missing and not error else 1
+
+
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt
 
 
 def launches(sweep: Plan, overrides: list[str]) -> list[list[str]]:

@@ -164,3 +164,26 @@ def test_eta_counts_each_remaining_run_at_its_models_measured_time(tmp_path):
     # left: 2 rce at their measured mean 160 s, 4 oracle at the plan's 10 s; 2 at a time
     assert progress.remaining_seconds() == pytest.approx((2 * 160.0 + 4 * 10.0) / 2)
     assert "2/8 runs done" in progress.line() and "ETA 3m00s" in progress.line()
+
+
+def test_sigterm_stops_the_sweep_and_its_workers(tmp_path):
+    log = (tmp_path / "first.log").open("w")
+    first = subprocess.Popen(sweep_command(tmp_path, "hydra.launcher.n_jobs=2"), cwd=ROOT,
+                             env=cli_env(), stdout=log, stderr=subprocess.STDOUT,
+                             start_new_session=True)
+    deadline = time.monotonic() + 120
+    while not finished_runs(tmp_path) and first.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    first.send_signal(signal.SIGTERM)          # the CLI only, as `kill PID` does
+    assert first.wait(timeout=60) == 130
+    for _ in range(200):                       # its joblib workers end with it
+        try:
+            os.killpg(first.pid, 0)
+            time.sleep(0.05)
+        except ProcessLookupError:
+            break
+    else:
+        os.killpg(first.pid, signal.SIGKILL)
+        pytest.fail("the sweep's workers survived its SIGTERM")
+    assert "interrupted:" in (tmp_path / "first.log").read_text()
+    assert len(finished_runs(tmp_path)) < N_RUNS
