@@ -30,14 +30,14 @@ CONF_DIR = Path(__file__).resolve().parent.parent / "conf"
 # 2-core CPU machine, 2 parallel jobs of 1 torch thread each:
 # - smoke: measured sweeps (make table1..table4 PROFILE=smoke);
 # - quick planar: measured (make table1 PROFILE=quick: rce ~140 s, e2c ~155 s per run);
-# - quick pendulum: measured (~10 min per run); cartpole, arm: planar's x the ratio of `make bench`
+# - quick pendulum: measured (~12 min per run); cartpole, arm: planar's x the ratio of `make bench`
 #   training throughputs at batch 32 and the sample counts (x ~170 and ~1500: the conv nets of
 #   cartpole and arm on 80x80 and 128x128 frames are what a GPU is for);
 # - paper: quick x 5 (500 epochs instead of 100); estimates, not measurements.
 LEARNED_SECONDS = {
     "smoke": {"planar": 1.0, "pendulum": 2.0, "cartpole": 10.0, "arm": 35.0},
-    "quick": {"planar": 150.0, "pendulum": 600.0, "cartpole": 25000.0, "arm": 110000.0},
-    "paper": {"planar": 750.0, "pendulum": 3000.0, "cartpole": 125000.0, "arm": 550000.0},
+    "quick": {"planar": 150.0, "pendulum": 700.0, "cartpole": 25000.0, "arm": 110000.0},
+    "paper": {"planar": 750.0, "pendulum": 3500.0, "cartpole": 125000.0, "arm": 550000.0},
 }
 # oracle and random on planar (T = 40); other domains x T / 40. paper: 10 iLQR iterations, x 2.
 REFERENCE_SECONDS = {
