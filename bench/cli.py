@@ -114,16 +114,21 @@ def cmd_run(args: list[str]) -> int:
         return _multirun(overrides)
     cfg = compose(overrides)
     from bench.registry import UnknownNameError
-    from bench.runner import execute_all, run_dir
+    from bench.runner import execute_all
 
     try:
         done = execute_all(cfg)
     except (ConfigError, UnknownNameError, OSError, ValueError) as err:
         raise UsageError(str(err)) from None
-    for metrics in done:
-        cfg.seed = metrics["seed"]
-        print(summary_line(metrics, run_dir(cfg)))
+    print(summary_lines(done, cfg), flush=True)
     return 0 if all(m["status"] == "ok" for m in done) else 1
+
+
+def summary_lines(done: list[dict], cfg) -> str:
+    """One summary line per run of `done` (runs of cfg that differ only in their seed)."""
+    from bench.runner import run_dir, with_seed
+
+    return "\n".join(summary_line(m, run_dir(with_seed(cfg, m["seed"]))) for m in done)
 
 
 def summary_line(m: dict, where) -> str:

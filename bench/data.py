@@ -42,9 +42,9 @@ class Dataset:
 
     def batch(self, idx: torch.Tensor, device: torch.device) -> dict[str, torch.Tensor]:
         """Images as float32 in [0, 1] on `device` (uint8 images are converted per batch)."""
-        return {"x": _as_float_images(self.x[idx].to(device, non_blocking=True)),
+        return {"x": as_float_images(self.x[idx].to(device, non_blocking=True)),
                 "u": self.u[idx].to(device, non_blocking=True),
-                "x_next": _as_float_images(self.x_next[idx].to(device, non_blocking=True))}
+                "x_next": as_float_images(self.x_next[idx].to(device, non_blocking=True))}
 
     def resident(self, device: torch.device, float_budget_bytes: int = FLOAT_BUDGET_BYTES) -> "Dataset":
         """The training tensors (x, u, x_next) moved to `device` once, so that no batch copies
@@ -52,13 +52,14 @@ class Dataset:
         (no per-batch conversion), else kept uint8 there. The true states stay on the host."""
         float_bytes = 2 * self.x.numel() * 4
         if float_bytes <= float_budget_bytes and self.x.dtype == torch.uint8:
-            x, x_next = (_as_float_images(t.to(device)) for t in (self.x, self.x_next))
+            x, x_next = (as_float_images(t.to(device)) for t in (self.x, self.x_next))
         else:
             x, x_next = self.x.to(device), self.x_next.to(device)
         return Dataset(x=x, u=self.u.to(device), x_next=x_next, s=self.s, s_next=self.s_next)
 
 
-def _as_float_images(images: torch.Tensor) -> torch.Tensor:
+def as_float_images(images: torch.Tensor) -> torch.Tensor:
+    """uint8 images (x 255) as float32 in [0, 1]; float images unchanged."""
     return images.float().div_(255.0) if images.dtype == torch.uint8 else images
 
 

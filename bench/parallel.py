@@ -24,7 +24,7 @@ from torch import Tensor, nn
 from torch.func import functional_call, stack_module_state, vmap
 from tqdm.auto import tqdm
 
-from bench.data import Dataset
+from bench.data import Dataset, as_float_images
 from bench.train import TrainingDiverged, TrainResult, make_optimizer
 from rce.latent import LatentModel
 
@@ -148,8 +148,8 @@ def train_parallel(models: Sequence[LatentModel], datasets: Sequence[Dataset],
         n_batches = 0
         for lo in range(0, n, batch_size):
             idx = order[:, lo : lo + batch_size]                 # [S, B]
-            batch = {"x": _float(x[seed_axis, idx]), "u": u[seed_axis, idx],
-                     "x_next": _float(x_next[seed_axis, idx])}
+            batch = {"x": as_float_images(x[seed_axis, idx]), "u": u[seed_axis, idx],
+                     "x_next": as_float_images(x_next[seed_axis, idx])}
             loss, terms = stack.step(batch)                      # [S], {name: [S]}
             for k, v in {"loss": loss, **terms}.items():
                 sums[k] = sums.get(k, 0.0) + v.detach()
@@ -191,10 +191,6 @@ def train_parallel(models: Sequence[LatentModel], datasets: Sequence[Dataset],
                                   "epoch": int(epochs), "seconds": float(seconds)}
             results.append(result)
     return results
-
-
-def _float(images: Tensor) -> Tensor:
-    return images.float().div_(255.0) if images.dtype == torch.uint8 else images
 
 
 def _group_state(params, opt, generators, histories, epoch: int, seconds: float) -> dict:

@@ -24,6 +24,7 @@ Writes results/bench/<host>-<date>.json and prints a short table. Parts:
 """
 from __future__ import annotations
 
+import itertools
 import json
 import os
 import platform
@@ -164,8 +165,8 @@ def bench_train(env: str, model_name: str, batch: int, device, seconds: float) -
         loss, _ = model.loss(batches[0])
         loss.backward()
     flops = counter.get_total_flops() / batch
-    k = iter(range(10**9))
-    per_step, steps = timed(lambda: train_step(model.loss, opt, batches[next(k) % 8]), device, seconds)
+    cycle = itertools.cycle(batches)
+    per_step, steps = timed(lambda: train_step(model.loss, opt, next(cycle)), device, seconds)
     return {"env": env, "model": model_name, "batch": batch, "step_ms": per_step * 1e3,
             "samples_per_s": batch / per_step, "mflop_per_sample": flops / 1e6,
             "gflops": flops * batch / per_step / 1e9, "steps": steps}
@@ -186,18 +187,14 @@ def bench_parallel(env: str, model_name: str, n_seeds: int, batch: int, device, 
     data = _random_data(domain, max(4 * batch, 256), device)
     g = torch.Generator().manual_seed(1)
     idx = [torch.randint(0, len(data), (n_seeds, batch), generator=g) for _ in range(4)]
-    stacked = [{k: torch.stack([v[i] for i in range(n_seeds)]) for k, v in
-                {"x": data.x[b], "u": data.u[b], "x_next": data.x_next[b]}.items()} for b in idx]
-    stacked = [{k: (v.float().div_(255.0) if v.dtype == torch.uint8 else v) for k, v in s.items()}
-               for s in stacked]
+    stacked = itertools.cycle([data.batch(b, device) for b in idx])   # [S, B, ...] per tensor
     stack = SeedStack(models, lr=cfg.profile.lr, weight_decay=cfg.profile.weight_decay, device=device)
-    k = iter(range(10**9))
-    per_group, _ = timed(lambda: stack.step(stacked[next(k) % 4]), device, seconds)
+    per_group, _ = timed(lambda: stack.step(next(stacked)), device, seconds)
     # N sequential runs: one model trained on its own, N times over (the same throughput)
     opt = make_optimizer(models[0].parameters(), lr=cfg.profile.lr,
                          weight_decay=cfg.profile.weight_decay, device=device)
-    singles = [data.batch(b[0], device) for b in idx]
-    per_step, _ = timed(lambda: train_step(models[0].loss, opt, singles[next(k) % 4]), device, seconds)
+    singles = itertools.cycle([data.batch(b[0], device) for b in idx])
+    per_step, _ = timed(lambda: train_step(models[0].loss, opt, next(singles)), device, seconds)
     per_sequential = n_seeds * per_step
     return {"env": env, "model": model_name, "seeds": n_seeds, "batch": batch,
             "parallel_samples_per_s": n_seeds * batch / per_group,

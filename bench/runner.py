@@ -113,11 +113,8 @@ def execute_all(cfg) -> list[dict]:
 
 
 def execute(cfg) -> dict:
-    """Do one run and return its metrics (also written to <run dir>/metrics.json). With
-    train.parallel_seeds = N > 1 a learned model's seeds cfg.seed .. cfg.seed + N - 1 are done
-    together (execute_seeds); the first one's metrics are returned."""
-    if cfg.train.parallel_seeds > 1 and MODELS.get(cfg.model.name).learned:
-        return execute_seeds(cfg)[0]
+    """Do one run (seed cfg.seed) and return its metrics (also written to <run dir>/metrics.json);
+    execute_all is the entry point that honours train.parallel_seeds."""
     run = _begin(cfg)
     if isinstance(run, dict):
         return run
@@ -139,22 +136,19 @@ def execute(cfg) -> dict:
 
 def execute_seeds(cfg) -> list[dict]:
     """Seeds cfg.seed .. cfg.seed + train.parallel_seeds - 1 (not past train.last_seed) of one
-    learned model, trained in one
-    process (bench.parallel), then each evaluated, planned and written to its own run directory,
+    learned model, trained in one process (bench.parallel), then each evaluated, planned and written to its own run directory,
     exactly as a sequential run's. Finished seeds are skipped; a killed group resumes from its
-    checkpoint (in the first unfinished seed's stage folder)."""
+    checkpoint (`seeds=<first>-<last>.group_checkpoint.pt` beside the run folders)."""
     stop = int(cfg.seed) + int(cfg.train.parallel_seeds)
     if cfg.train.last_seed is not None:
         stop = min(stop, int(cfg.train.last_seed) + 1)
-    cfgs = []
-    for seed in range(int(cfg.seed), max(stop, int(cfg.seed) + 1)):
-        c = copy.deepcopy(cfg)
-        c.seed = seed
-        cfgs.append(c)
-    runs = [_begin(c) for c in cfgs]
+    seeds = range(int(cfg.seed), max(stop, int(cfg.seed) + 1))
+    runs = [_begin(with_seed(cfg, seed)) for seed in seeds]
     todo = [r for r in runs if not isinstance(r, dict)]
     if todo:
-        ckpt = todo[0].stage / "group_checkpoint.pt"
+        seeds = _seeds(todo)
+        # beside the seeds' run folders, not in a stage: a stage holds one run's files
+        ckpt = todo[0].final.with_name(f"seeds={seeds[0]}-{seeds[-1]}.group_checkpoint.pt")
         resume = _group_resume(ckpt, todo)
         datasets = [_load_data(r) for r in todo]
         results = train_parallel(
@@ -162,7 +156,7 @@ def execute_seeds(cfg) -> list[dict]:
             epochs=cfg.profile.epochs, batch_size=cfg.profile.batch_size, lr=cfg.profile.lr,
             weight_decay=cfg.profile.weight_decay, device=todo[0].device, progress=cfg.progress,
             checkpoint_every=cfg.checkpoint_every, resume=resume,
-            save_state=lambda state: save_checkpoint(ckpt, {**state, "seeds": _seeds(todo)}))
+            save_state=lambda state: save_checkpoint(ckpt, {**state, "seeds": seeds}))
         for run, result in zip(todo, results):
             try:
                 if isinstance(result, TrainingDiverged):
@@ -172,9 +166,15 @@ def execute_seeds(cfg) -> list[dict]:
             except TrainingDiverged as err:
                 _diverged(run, err)
         finished = {id(r): _finish(r) for r in todo}
-        if ckpt.exists():
-            ckpt.unlink()   # the first run's stage was renamed: this only guards odd cases
+        ckpt.unlink(missing_ok=True)     # every seed of the group is written
     return [r if isinstance(r, dict) else finished[id(r)] for r in runs]
+
+
+def with_seed(cfg, seed: int):
+    """A copy of the run's config for another seed (the other runs of a parallel group)."""
+    out = copy.deepcopy(cfg)
+    out.seed = int(seed)
+    return out
 
 
 def _seeds(runs: list[_Run]) -> list[int]:
@@ -226,7 +226,7 @@ def _begin(cfg) -> _Run | dict:
     model = build_model(cfg, domain, device)   # raises on bad model.params: before any write
     stage = final.with_name(final.name + ".partial")
     resume = _resume_state(stage, cfg)
-    if resume is None and stage.exists() and not (stage / "group_checkpoint.pt").exists():
+    if resume is None and stage.exists():
         shutil.rmtree(stage)
     stage.mkdir(parents=True, exist_ok=True)
     atomic_write_text(stage / "config.yaml", OmegaConf.to_yaml(cfg, resolve=True))
@@ -276,7 +276,6 @@ def _finish(run: _Run) -> dict:
         run.metrics["files"] = record_run(run.stage, cfg=run.cfg, domain=run.domain, model=run.model,
                                           test_set=run.test_set, episode=run.episode,
                                           trace=run.trace, history=run.history)
-    (run.stage / "group_checkpoint.pt").unlink(missing_ok=True)
     atomic_write_text(run.stage / "train_log.csv", history_csv(run.history))
     atomic_write_json(run.stage / "metrics.json", run.metrics)
     if run.final.exists():

@@ -352,16 +352,14 @@ def task(cfg) -> float | None:
     # headless rendering; the CLI sets it at start and workers inherit it, but a submitit job on
     # a cluster node starts from the scheduler's environment
     os.environ.setdefault("MUJOCO_GL", "egl")
-    from bench.cli import setup_logging, summary_line
-    from bench.runner import execute_all, run_dir
+    from bench.cli import setup_logging, summary_lines
+    from bench.runner import execute_all
 
     setup_logging()
     if cfg.threads == 0 and os.environ.get("SLURM_CPUS_PER_TASK"):
         cfg.threads = int(os.environ["SLURM_CPUS_PER_TASK"])   # os.cpu_count() is the node's
     metrics = execute_all(cfg)
-    for m in metrics:
-        cfg.seed = m["seed"]
-        print(summary_line(m, run_dir(cfg)), flush=True)
+    print(summary_lines(metrics, cfg), flush=True)
     return metrics[0].get("plan_loss")
 
 

@@ -1,8 +1,4 @@
 """Datasets: determinism, the cache key (noise as a float), checksums and regeneration."""
-import os
-
-os.environ.setdefault("MUJOCO_GL", "egl")
-
 import numpy as np
 import pytest
 import torch

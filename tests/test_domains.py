@@ -2,10 +2,6 @@
 observation spec and dtype, values in [0, 1] and finite; same seed, same dataset; the process
 noise's std is the level times the documented unit; images change exactly when the drawn
 state changes; the oracle's linearization is the derivative of the true step; the dm_env."""
-import os
-
-os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is imported (by bench or directly)
-
 import numpy as np
 import pytest
 

@@ -1,8 +1,4 @@
 """The gymnasium adapter: every domain registered, passing gymnasium's own env checker."""
-import os
-
-os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is imported (by bench or directly)
-
 import warnings
 
 import gymnasium

@@ -143,6 +143,6 @@ def test_run_with_parallel_seeds_writes_each_seed(tmp_path):
         metrics = json.loads((run / "metrics.json").read_text())
         assert metrics["status"] == "ok" and metrics["parallel_seeds"] == 2
         assert metrics["recon_loss"] > 0 and (run / "checkpoint.pt").exists()
-        assert not (run / "group_checkpoint.pt").exists()
+        assert not list(run.parent.glob("*group_checkpoint*"))   # removed once the group is written
     bad = rce_bench("run", "train.parallel_seeds=0", f"results_dir={tmp_path}")
     assert bad.returncode == 2 and "train.parallel_seeds" in bad.stderr

@@ -3,9 +3,6 @@ from __future__ import annotations
 
 import io
 import json
-import os
-
-os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is imported (by bench or directly)
 
 import pytest
 import torch

@@ -1,8 +1,4 @@
 """Tests of the planar domain: geometry against closed form, camera orientation, noise, dm_env."""
-import os
-
-os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is imported (by bench or directly)
-
 import pickle
 import unittest
 

@@ -1,9 +1,6 @@
 """Recordings and latent-map PNGs: what record_run writes, read back through rerun's chunk reader,
 `rce-bench record` on a finished smoke run (no training), the view command and figure3."""
 import os
-
-os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is imported (by bench or directly)
-
 import shutil
 import subprocess
 import sys

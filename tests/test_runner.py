@@ -1,8 +1,4 @@
 """Planning episodes and their metrics: Eq. 9 and the success rule."""
-import os
-
-os.environ.setdefault("MUJOCO_GL", "egl")
-
 import numpy as np
 import torch
 from omegaconf import OmegaConf

@@ -75,23 +75,37 @@ def test_sweep_refuses_a_grid_holding_runs_of_another_profile(tmp_path, capsys):
     assert "a sweep needs an experiment" in capsys.readouterr().err
 
 
-def test_joblib_sweep_killed_midway_and_rerun_completes_without_duplicates(tmp_path, capsys):
+def start_sweep(tmp_path, done: int) -> subprocess.Popen:
+    """The smoke sweep with 2 joblib jobs in its own process group (log: first.log), returned
+    once `done` runs have finished (or it ended, or 120 s passed)."""
     log = (tmp_path / "first.log").open("w")
-    first = subprocess.Popen(sweep_command(tmp_path, "hydra.launcher.n_jobs=2"), cwd=ROOT,
-                             env=cli_env(), stdout=log, stderr=subprocess.STDOUT,
-                             start_new_session=True)
+    sweep_proc = subprocess.Popen(sweep_command(tmp_path, "hydra.launcher.n_jobs=2"), cwd=ROOT,
+                                  env=cli_env(), stdout=log, stderr=subprocess.STDOUT,
+                                  start_new_session=True)
     deadline = time.monotonic() + 120
-    while len(finished_runs(tmp_path)) < 2 and first.poll() is None and time.monotonic() < deadline:
+    while (len(finished_runs(tmp_path)) < done and sweep_proc.poll() is None
+           and time.monotonic() < deadline):
         time.sleep(0.05)
+    return sweep_proc
+
+
+def group_gone(pgid: int, seconds: float) -> bool:
+    """Has every process of the group ended within `seconds`?"""
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        try:
+            os.killpg(pgid, 0)
+        except ProcessLookupError:
+            return True
+        time.sleep(0.05)
+    return False
+
+
+def test_joblib_sweep_killed_midway_and_rerun_completes_without_duplicates(tmp_path, capsys):
+    first = start_sweep(tmp_path, done=2)
     os.killpg(first.pid, signal.SIGKILL)   # the CLI and its joblib workers: one process group
     first.wait()
-    for _ in range(100):                     # the workers are gone too
-        try:
-            os.killpg(first.pid, 0)
-            time.sleep(0.05)
-        except ProcessLookupError:
-            break
-    else:
+    if not group_gone(first.pid, seconds=5):
         pytest.fail("processes of the killed sweep survive")
     before = finished_runs(tmp_path)
     assert 0 < len(before) < N_RUNS, (tmp_path / "first.log").read_text()[-3000:]
@@ -167,22 +181,10 @@ def test_eta_counts_each_remaining_run_at_its_models_measured_time(tmp_path):
 
 
 def test_sigterm_stops_the_sweep_and_its_workers(tmp_path):
-    log = (tmp_path / "first.log").open("w")
-    first = subprocess.Popen(sweep_command(tmp_path, "hydra.launcher.n_jobs=2"), cwd=ROOT,
-                             env=cli_env(), stdout=log, stderr=subprocess.STDOUT,
-                             start_new_session=True)
-    deadline = time.monotonic() + 120
-    while not finished_runs(tmp_path) and first.poll() is None and time.monotonic() < deadline:
-        time.sleep(0.05)
+    first = start_sweep(tmp_path, done=1)
     first.send_signal(signal.SIGTERM)          # the CLI only, as `kill PID` does
     assert first.wait(timeout=60) == 130
-    for _ in range(200):                       # its joblib workers end with it
-        try:
-            os.killpg(first.pid, 0)
-            time.sleep(0.05)
-        except ProcessLookupError:
-            break
-    else:
+    if not group_gone(first.pid, seconds=10):  # its joblib workers end with it
         os.killpg(first.pid, signal.SIGKILL)
         pytest.fail("the sweep's workers survived its SIGTERM")
     assert "interrupted:" in (tmp_path / "first.log").read_text()
