@@ -44,6 +44,15 @@ class TransitionConfig:
 
 
 @dataclass
+class BlurConfig:
+    """The coarse-to-fine curriculum of the training images (bench.train.BlurCurriculum): a
+    Gaussian blur of `sigma` px at the first epoch, shrinking linearly to none over the first
+    `fraction` of the profile's epochs. sigma 0: off."""
+    sigma: float = 0.0
+    fraction: float = 0.3
+
+
+@dataclass
 class EnvConfig:
     name: str = MISSING
     n_z: int = MISSING
@@ -54,6 +63,7 @@ class EnvConfig:
     net: NetConfig = field(default_factory=NetConfig)
     transition: TransitionConfig = field(default_factory=TransitionConfig)
     physics: Dict[str, Any] = field(default_factory=dict)       # domain parameters
+    blur: BlurConfig = field(default_factory=BlurConfig)        # training-image curriculum
     model_params: Dict[str, Any] = field(default_factory=dict)  # per-model overrides, e.g. rce:
 
 
@@ -164,6 +174,9 @@ def validate(cfg) -> None:
     _check(cfg.env.n_train >= 1, "env.n_train", cfg.env.n_train, "an integer >= 1")
     _check(cfg.env.T >= 1, "env.T", cfg.env.T, "an integer >= 1")
     _check(cfg.env.mpc_horizon >= 1, "env.mpc_horizon", cfg.env.mpc_horizon, "an integer >= 1")
+    _check(cfg.env.blur.sigma >= 0, "env.blur.sigma", cfg.env.blur.sigma, "a float >= 0 (px; 0: off)")
+    _check(0 <= cfg.env.blur.fraction <= 1, "env.blur.fraction", cfg.env.blur.fraction,
+           "a float in [0, 1] (the share of the epochs over which the blur shrinks to none)")
     _check(cfg.plan.episodes >= 1, "plan.episodes", cfg.plan.episodes, "an integer >= 1")
     _check(cfg.train.parallel_seeds >= 1, "train.parallel_seeds", cfg.train.parallel_seeds,
            "an integer >= 1 (1: one seed per process)")

@@ -25,7 +25,7 @@ from torch.func import functional_call, stack_module_state, vmap
 from tqdm.auto import tqdm
 
 from bench.data import Dataset, as_float_images
-from bench.train import TrainingDiverged, TrainResult, make_optimizer
+from bench.train import BlurCurriculum, TrainingDiverged, TrainResult, make_optimizer
 from rce.latent import LatentModel
 
 log = logging.getLogger(__name__)
@@ -101,7 +101,8 @@ def train_parallel(models: Sequence[LatentModel], datasets: Sequence[Dataset],
                    generators: Sequence[torch.Generator], *, epochs: int, batch_size: int,
                    lr: float, weight_decay: float, device: torch.device, progress: bool = True,
                    checkpoint_every: int = 0, save_state: Callable[[dict], None] | None = None,
-                   resume: dict | None = None) -> list[TrainResult | TrainingDiverged]:
+                   resume: dict | None = None,
+                   curriculum: BlurCurriculum = BlurCurriculum()) -> list[TrainResult | TrainingDiverged]:
     """Train models[i] on datasets[i] in the order drawn from generators[i], all at once.
 
     Returns one entry per seed: its TrainResult (history, seconds, final_state in the sequential
@@ -150,7 +151,7 @@ def train_parallel(models: Sequence[LatentModel], datasets: Sequence[Dataset],
             idx = order[:, lo : lo + batch_size]                 # [S, B]
             batch = {"x": as_float_images(x[seed_axis, idx]), "u": u[seed_axis, idx],
                      "x_next": as_float_images(x_next[seed_axis, idx])}
-            loss, terms = stack.step(batch)                      # [S], {name: [S]}
+            loss, terms = stack.step(curriculum.apply(batch, epoch))   # [S], {name: [S]}
             for k, v in {"loss": loss, **terms}.items():
                 sums[k] = sums.get(k, 0.0) + v.detach()
             n_batches += 1

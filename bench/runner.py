@@ -32,7 +32,7 @@ from bench.io import atomic_write, atomic_write_json, atomic_write_text, check_w
 from bench.models import MODELS, build_model
 from bench.parallel import train_parallel
 from bench.recording import record_run
-from bench.train import TrainingDiverged, history_csv, train
+from bench.train import BlurCurriculum, TrainingDiverged, history_csv, train
 
 log = logging.getLogger(__name__)
 
@@ -126,12 +126,19 @@ def execute(cfg) -> dict:
                            weight_decay=cfg.profile.weight_decay, device=run.device,
                            generator=run.generator, progress=cfg.progress,
                            checkpoint_every=cfg.checkpoint_every, resume=run.resume,
-                           save_state=lambda state: save_checkpoint(run.stage / "checkpoint.pt", state))
+                           save_state=lambda state: save_checkpoint(run.stage / "checkpoint.pt", state),
+                           curriculum=curriculum(cfg))
             _evaluate(run, result)
         _plan_run(run)
     except TrainingDiverged as err:
         _diverged(run, err)
     return _finish(run)
+
+
+def curriculum(cfg) -> BlurCurriculum:
+    """The env's training-image blur (env.blur), its span in this profile's epochs."""
+    return BlurCurriculum(float(cfg.env.blur.sigma),
+                          int(round(float(cfg.env.blur.fraction) * int(cfg.profile.epochs))))
 
 
 def execute_seeds(cfg) -> list[dict]:
@@ -156,7 +163,8 @@ def execute_seeds(cfg) -> list[dict]:
             epochs=cfg.profile.epochs, batch_size=cfg.profile.batch_size, lr=cfg.profile.lr,
             weight_decay=cfg.profile.weight_decay, device=todo[0].device, progress=cfg.progress,
             checkpoint_every=cfg.checkpoint_every, resume=resume,
-            save_state=lambda state: save_checkpoint(ckpt, {**state, "seeds": seeds}))
+            save_state=lambda state: save_checkpoint(ckpt, {**state, "seeds": seeds}),
+            curriculum=curriculum(cfg))
         for run, result in zip(todo, results):
             try:
                 if isinstance(result, TrainingDiverged):

@@ -28,6 +28,48 @@ class TrainingDiverged(RuntimeError):
         super().__init__(f"loss is not finite at epoch {epoch}; last finite terms: {last_terms}")
 
 
+@dataclass(frozen=True)
+class BlurCurriculum:
+    """Coarse-to-fine training images: x and x_next blurred by a Gaussian of `sigma` px at the
+    first epoch, the blur shrinking linearly to none (sharp images) at epoch `epochs`.
+
+    Why (planar, measured; README "Training curriculum"): the agent is 4 lit pixels, so an MLP
+    encoder starts as a random lookup table of positions and both models settle in folded maps
+    (latent_r2 0.1-0.5). Blurred agents overlap their neighbours, so the first map learned is
+    the coarse, unfolded layout; the refinement on sharp images keeps it. The held-out metrics
+    and planning always see the sharp images.
+    """
+
+    sigma: float = 0.0
+    epochs: int = 0
+
+    def sigma_at(self, epoch: int) -> float:
+        if self.sigma <= 0.0 or self.epochs <= 0:
+            return 0.0
+        return self.sigma * max(0.0, 1.0 - epoch / self.epochs)
+
+    def apply(self, batch: dict[str, torch.Tensor], epoch: int) -> dict[str, torch.Tensor]:
+        sigma = self.sigma_at(epoch)
+        if sigma <= 0.0:
+            return batch
+        return {**batch, "x": gaussian_blur(batch["x"], sigma), "x_next": gaussian_blur(batch["x_next"], sigma)}
+
+
+def gaussian_blur(images: torch.Tensor, sigma: float) -> torch.Tensor:
+    """Each frame of images [..., C, H, W] (float, in [0, 1]) convolved with a normalised
+    Gaussian of std `sigma` px (separable, radius ceil(3 sigma), zero padding: the arena's
+    outside is dark), clamped to [0, 1]."""
+    radius = max(1, math.ceil(3.0 * sigma))
+    offsets = torch.arange(-radius, radius + 1, dtype=images.dtype, device=images.device)
+    kernel = torch.exp(-0.5 * (offsets / sigma) ** 2)
+    kernel = kernel / kernel.sum()
+    shape = images.shape
+    flat = images.reshape(-1, 1, *shape[-2:])                            # every frame a channel-1 image
+    flat = torch.nn.functional.conv2d(flat, kernel.view(1, 1, 1, -1), padding=(0, radius))
+    flat = torch.nn.functional.conv2d(flat, kernel.view(1, 1, -1, 1), padding=(radius, 0))
+    return flat.reshape(shape).clamp_(0.0, 1.0)
+
+
 @dataclass
 class TrainResult:
     history: list[dict[str, float]] = field(default_factory=list)  # one row per epoch
@@ -39,13 +81,14 @@ def train(model: LatentModel, data: Dataset, *, epochs: int, batch_size: int, lr
           weight_decay: float, device: torch.device, generator: torch.Generator,
           progress: bool = True, checkpoint_every: int = 0,
           save_state: Callable[[dict], None] | None = None,
-          resume: dict | None = None) -> TrainResult:
+          resume: dict | None = None, curriculum: BlurCurriculum = BlurCurriculum()) -> TrainResult:
     """Adam on the mean loss over shuffled mini-batches; returns per-epoch mean loss terms.
 
     Every `checkpoint_every` epochs (0: never) `save_state` gets the full training state: model,
     optimizer, the data-order generator's and torch's global RNG states (the reparameterization
     noise), the history and the elapsed time. Passing that state back as `resume` continues the
     run exactly where it stopped: on the CPU the result is bit-identical to an uninterrupted run.
+    `curriculum` blurs the training batches of the first epochs (BlurCurriculum).
     """
     opt = make_optimizer(model.parameters(), lr=lr, weight_decay=weight_decay, device=device)
     data = data.resident(device)
@@ -70,7 +113,8 @@ def train(model: LatentModel, data: Dataset, *, epochs: int, batch_size: int, lr
         sums: dict[str, torch.Tensor] = {}
         n_batches = 0
         for lo in range(0, n, batch_size):
-            loss, terms = train_step(model.loss, opt, data.batch(order[lo : lo + batch_size], device))
+            batch = curriculum.apply(data.batch(order[lo : lo + batch_size], device), epoch)
+            loss, terms = train_step(model.loss, opt, batch)
             for k, v in {"loss": loss, **terms}.items():
                 sums[k] = sums.get(k, 0.0) + v.detach()
             n_batches += 1

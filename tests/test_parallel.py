@@ -11,7 +11,7 @@ from omegaconf import OmegaConf
 from baselines.e2c import E2C
 from bench.data import Dataset
 from bench.parallel import train_parallel
-from bench.train import TrainingDiverged, TrainResult, train
+from bench.train import BlurCurriculum, TrainingDiverged, TrainResult, train
 from rce.model import RCE
 
 NET = OmegaConf.create({"kind": "mlp", "encoder_hidden": [16, 16], "decoder_hidden": [16, 16]})
@@ -52,16 +52,20 @@ def no_noise(monkeypatch):
     monkeypatch.setattr(torch, "randn_like", lambda t, **kw: torch.zeros_like(t))
 
 
+@pytest.mark.parametrize("curriculum", [BlurCurriculum(), BlurCurriculum(sigma=1.0, epochs=2)],
+                         ids=["sharp", "blur"])
 @pytest.mark.parametrize("cls", [RCE, E2C])
-def test_without_noise_each_seed_is_its_sequential_run(cls, no_noise):
+def test_without_noise_each_seed_is_its_sequential_run(cls, curriculum, no_noise):
     seeds = [0, 1, 2]
     sequential = []
     for s in seeds:
         m = model(cls, s)
-        result = train(m, dataset(s), generator=torch.Generator().manual_seed(s), **KW)
+        result = train(m, dataset(s), generator=torch.Generator().manual_seed(s),
+                       curriculum=curriculum, **KW)
         sequential.append((m, result))
     models = [model(cls, s) for s in seeds]
-    results = train_parallel(models, [dataset(s) for s in seeds], generators(seeds), **KW)
+    results = train_parallel(models, [dataset(s) for s in seeds], generators(seeds),
+                             curriculum=curriculum, **KW)
     for (m_seq, r_seq), m_par, r_par in zip(sequential, models, results):
         assert isinstance(r_par, TrainResult)
         for (name, p_seq), p_par in zip(m_seq.named_parameters(), m_par.parameters()):

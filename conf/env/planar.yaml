@@ -20,4 +20,7 @@ physics:
   goal_box: [[34.0, 38.0], [34.0, 38.0]]   # near the bottom-right corner
   cost_q: 0.01             # planning loss Q = cost_q * I on the state in px (i.e. (10 px)^2 units)
   cost_r: 0.01             # R = cost_r * I on the action in px
+blur:                    # training images blurred by sigma px at epoch 0, sharp after `fraction` of the
+  sigma: 3.0             # epochs: the 4-pixel agent's map is then learned coarse-to-fine, unfolded
+  fraction: 0.3          # (README "Training curriculum"; 0: off)
 model_params: {}
