@@ -138,7 +138,8 @@ def summary_line(m: dict, where) -> str:
 
     return (f"{m['model']} {m['env']} noise={m['noise']:g} seed={m['seed']} [{m['profile']}] "
             f"status={m['status']} recon={fmt('recon_loss')} pred={fmt('pred_loss')} "
-            f"plan={fmt('plan_loss')} success={fmt('success')} latent_r2={fmt('latent_r2')} "
+            f"plan={fmt('plan_loss')} success={fmt('success')} reached={fmt('reached')} "
+            f"goal_error={fmt('final_goal_error')} latent_r2={fmt('latent_r2')} "
             f"train={m['train_seconds']:.1f}s plan={m['plan_seconds']:.1f}s -> {where}")
 
 

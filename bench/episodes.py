@@ -15,7 +15,9 @@ class EpisodeResult:
     actions: np.ndarray    # [T, B, du] actions applied
     goal: np.ndarray       # [B, ds]
     plan_loss: np.ndarray  # [B]
-    success: np.ndarray    # [B] bool
+    success: np.ndarray    # [B] bool: reached the goal region and stayed in it to T
+    reached: np.ndarray    # [B] bool: inside the goal region at some step 1..T
+    final_error: np.ndarray  # [B] domain.goal_error at T (<= 1: inside the region)
 
 
 def planning_loss(domain: Domain, states: np.ndarray, actions: np.ndarray, goal: np.ndarray) -> np.ndarray:
@@ -46,4 +48,5 @@ def run_episodes(domain: Domain, policy: Policy, start: np.ndarray, goal: np.nda
     states_a, actions_a = np.stack(states), np.stack(actions)
     inside = np.stack([domain.in_goal(x, goal) for x in states_a[1:]])   # [T, B]
     return EpisodeResult(states_a, actions_a, goal, planning_loss(domain, states_a, actions_a, goal),
-                         success_from_trajectory(inside))
+                         success_from_trajectory(inside), inside.any(axis=0),
+                         domain.goal_error(states_a[-1], goal))

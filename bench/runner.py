@@ -36,7 +36,8 @@ from bench.train import TrainingDiverged, history_csv, train
 
 log = logging.getLogger(__name__)
 
-METRIC_KEYS = ("recon_loss", "pred_loss", "plan_loss", "success", "latent_r2")
+METRIC_KEYS = ("recon_loss", "pred_loss", "plan_loss", "success", "reached", "final_goal_error",
+               "latent_r2")
 
 
 def run_dir(cfg) -> Path:
@@ -351,8 +352,10 @@ def _plan(cfg, domain, entry, model, sizes, generator, device):
               leave=False) as bar:
         ep, trace = plan_episode(cfg, domain, entry, model, generator, device, progress=bar)
     metrics = {"plan_loss": float(ep.plan_loss.mean()), "success": float(ep.success.mean()),
+               "reached": float(ep.reached.mean()), "final_goal_error": float(ep.final_error.mean()),
                "plan_seconds": time.perf_counter() - t0,
                "episodes": {"plan_loss": ep.plan_loss.tolist(), "success": ep.success.tolist(),
+                            "reached": ep.reached.tolist(), "final_goal_error": ep.final_error.tolist(),
                             "start": ep.states[0].tolist(), "goal": ep.goal.tolist(),
                             "final_state": ep.states[-1].tolist()}}
     return metrics, ep, trace

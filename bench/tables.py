@@ -25,7 +25,8 @@ from bench.io import atomic_write_text
 log = logging.getLogger(__name__)
 
 METRICS = ("recon_loss", "pred_loss", "plan_loss", "success")
-TIDY_METRICS = METRICS + ("latent_r2", "train_seconds", "plan_seconds", "data_seconds")
+TIDY_METRICS = METRICS + ("reached", "final_goal_error", "latent_r2",
+                          "train_seconds", "plan_seconds", "data_seconds")
 TIDY_COLUMNS = ["env", "model", "noise", "seed", "profile", "status", "metric", "value"]
 TITLES = {"recon_loss": "Reconstruction loss", "pred_loss": "Prediction loss",
           "plan_loss": "Planning loss", "success": "Success rate"}

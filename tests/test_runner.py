@@ -34,8 +34,36 @@ def test_oracle_reaches_the_goal_and_random_does_not():
     oracle = OracleMPCPolicy(d, None, PLAN, 20, 3, torch.Generator().manual_seed(0), torch.device("cpu"))
     ep = run_episodes(d, oracle, start, goal, 40, rng)
     assert ep.success.all(), ep.states[-1] - goal
+    assert ep.reached.all() and (ep.final_error <= 1.0).all()
     assert np.abs(ep.actions).max() <= 3.0
     rand = RandomPolicy(d, None, PLAN, 20, 3, torch.Generator().manual_seed(0), torch.device("cpu"))
     ep_r = run_episodes(d, rand, start, goal, 40, rng)
     assert not ep_r.success.any()
     assert ep_r.plan_loss.mean() > 2 * ep.plan_loss.mean()
+    assert ep_r.final_error.mean() > 1.0
+
+
+class _ThereAndBack:
+    """Heads straight for the goal, then walks back towards the start (both on the free diagonal)."""
+
+    def __init__(self, turn: int):
+        self.turn, self.t = turn, 0
+
+    def reset(self, obs, s, goal_obs, goal):
+        self.start, self.goal, self.t = s.copy(), goal, 0
+
+    def act(self, obs, s):
+        self.t += 1
+        target = self.goal if self.t <= self.turn else self.start
+        return np.clip(target - s, -3.0, 3.0)
+
+
+def test_reached_counts_an_episode_that_enters_the_goal_and_leaves_it():
+    d = build_domain("planar", {}, 0.0)
+    rng = np.random.default_rng(1)
+    start = np.array([[4.0, 4.0], [5.0, 5.0], [3.5, 3.5]])
+    goal = np.array([[36.0, 36.0], [35.0, 35.0], [37.0, 37.0]])
+    ep = run_episodes(d, _ThereAndBack(turn=20), start, goal, 30, rng)   # 16 steps reach it
+    assert ep.reached.all() and not ep.success.any()
+    np.testing.assert_allclose(ep.final_error, np.linalg.norm(ep.states[-1] - goal, axis=1) / 2.0)
+    assert (ep.final_error > 1.0).all()

@@ -151,10 +151,10 @@ class Arm(MujocoDomain):
             raise RuntimeError("min_start_goal_distance is (almost) never met in task_box")
         return start[:n], goal[:n]
 
-    def in_goal(self, s: np.ndarray, goal: np.ndarray) -> np.ndarray:
-        """Boolean [n]: ||effector(s) - effector(goal)|| <= goal_radius."""
+    def goal_error(self, s: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        """[n] ||effector(s) - effector(goal)|| / goal_radius."""
         dist = np.linalg.norm(self.effector(s) - self.effector(goal), axis=1)
-        return dist <= float(self.params["goal_radius"])
+        return dist / float(self.params["goal_radius"])
 
     def regression_features(self, s: np.ndarray) -> np.ndarray:
         """(cos q_i, sin q_i, q_dot_i): what an image shows of each joint, and the velocities."""

@@ -80,8 +80,13 @@ class Domain(abc.ABC):
         """n (start, goal) state pairs of the task."""
 
     @abc.abstractmethod
+    def goal_error(self, s: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        """[n] distance of each state from its goal, in units of the goal region's size: the
+        region is goal_error <= 1 (planar: the distance over the 2 px radius)."""
+
     def in_goal(self, s: np.ndarray, goal: np.ndarray) -> np.ndarray:
-        """Boolean [n]: is each state inside its goal region."""
+        """Boolean [n]: is each state inside its goal region (goal_error <= 1)."""
+        return self.goal_error(s, goal) <= 1.0
 
     @property
     @abc.abstractmethod

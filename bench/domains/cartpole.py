@@ -91,11 +91,11 @@ class Cartpole(MujocoDomain):
         rest); goal: upright, centred, at rest (0, 0, 0, 0)."""
         return self._box_uniform(rng, n, self.params["start_box"]), np.zeros((n, 4))
 
-    def in_goal(self, s: np.ndarray, goal: np.ndarray) -> np.ndarray:
-        """Boolean [n]: |theta| <= goal_angle and |x| <= goal_x."""
+    def goal_error(self, s: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        """[n] max(|theta| / goal_angle, |x| / goal_x): inside when both are within their band."""
         s = np.asarray(s).reshape(-1, 4)
-        return ((np.abs(s[:, 1]) <= float(self.params["goal_angle"]))
-                & (np.abs(s[:, 0]) <= float(self.params["goal_x"])))
+        return np.maximum(np.abs(s[:, 1]) / float(self.params["goal_angle"]),
+                          np.abs(s[:, 0]) / float(self.params["goal_x"]))
 
     def regression_features(self, s: np.ndarray) -> np.ndarray:
         """(x, cos theta, sin theta, x_dot, theta_dot)."""

@@ -89,10 +89,10 @@ class Pendulum(MujocoDomain):
         start = self.wrap(self._box_uniform(rng, n, self.params["start_box"]))
         return start, np.zeros((n, 2))
 
-    def in_goal(self, s: np.ndarray, goal: np.ndarray) -> np.ndarray:
-        """Boolean [n]: |theta| <= goal_angle (the goal is upright; velocity is free)."""
+    def goal_error(self, s: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        """[n] |theta| / goal_angle (the goal is upright; velocity is free)."""
         s = np.asarray(s).reshape(-1, 2)
-        return np.abs(s[:, 0]) <= float(self.params["goal_angle"])
+        return np.abs(s[:, 0]) / float(self.params["goal_angle"])
 
     def regression_features(self, s: np.ndarray) -> np.ndarray:
         """(cos theta, sin theta, theta_dot): what an image shows, continuous across +-pi."""

@@ -350,10 +350,10 @@ class Planar(Domain):
         goal = _sample_valid(self.geometry, rng, n, np.asarray(self.params["goal_box"]))
         return start, goal
 
-    def in_goal(self, s: np.ndarray, goal: np.ndarray) -> np.ndarray:
-        """Boolean [n]: ||s - goal||_2 <= goal_radius (2 px)."""
+    def goal_error(self, s: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        """[n] ||s - goal||_2 / goal_radius (2 px)."""
         dist = np.linalg.norm(np.asarray(s) - np.asarray(goal), axis=-1)  # [n]
-        return dist <= float(self.params["goal_radius"])
+        return dist / float(self.params["goal_radius"])
 
     @property
     def cost_Q(self) -> np.ndarray:
