@@ -33,11 +33,12 @@ class BlurCurriculum:
     """Coarse-to-fine training images: x and x_next blurred by a Gaussian of `sigma` px at the
     first epoch, the blur shrinking linearly to none (sharp images) at epoch `epochs`.
 
-    Why (planar, measured; README "Training curriculum"): the agent is 4 lit pixels, so an MLP
-    encoder starts as a random lookup table of positions and both models settle in folded maps
-    (latent_r2 0.1-0.5). Blurred agents overlap their neighbours, so the first map learned is
-    the coarse, unfolded layout; the refinement on sharp images keeps it. The held-out metrics
-    and planning always see the sharp images.
+    Why (planar; README, Design notes): the agent is 4 lit pixels, so an MLP encoder starts as
+    a random lookup table of positions, and maps learned from it fold (latent_r2 0.1-0.5). A
+    blurred agent overlaps its neighbouring positions, so the coarse layout is learned first.
+    Measured at profile quick, noise 0, 5 seeds: it helps RCE (recon 9.6 -> 7.4, planning loss
+    618 -> 257) and not E2C; most maps still fold. Held-out metrics and planning always see the
+    sharp images.
     """
 
     sigma: float = 0.0
