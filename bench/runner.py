@@ -122,13 +122,9 @@ def execute(cfg) -> dict:
     try:
         if run.entry.learned:
             train_set = _load_data(run)
-            result = train(run.model, train_set, epochs=cfg.profile.epochs,
-                           batch_size=cfg.profile.batch_size, lr=cfg.profile.lr,
-                           weight_decay=cfg.profile.weight_decay, device=run.device,
-                           generator=run.generator, progress=cfg.progress,
-                           checkpoint_every=cfg.checkpoint_every, resume=run.resume,
-                           save_state=lambda state: save_checkpoint(run.stage / "checkpoint.pt", state),
-                           curriculum=curriculum(cfg))
+            result = train(run.model, train_set, device=run.device, generator=run.generator,
+                           resume=run.resume, **training_options(cfg),
+                           save_state=lambda state: save_checkpoint(run.stage / "checkpoint.pt", state))
             _evaluate(run, result)
         _plan_run(run)
     except TrainingDiverged as err:
@@ -140,6 +136,14 @@ def curriculum(cfg) -> BlurCurriculum:
     """The env's training-image blur (env.blur), its span in this profile's epochs."""
     return BlurCurriculum(float(cfg.env.blur.sigma),
                           int(round(float(cfg.env.blur.fraction) * int(cfg.profile.epochs))))
+
+
+def training_options(cfg) -> dict:
+    """The keywords that the sequential and the parallel-seeds trainer take from the config."""
+    p = cfg.profile
+    return {"epochs": p.epochs, "batch_size": p.batch_size, "lr": p.lr,
+            "weight_decay": p.weight_decay, "progress": cfg.progress,
+            "checkpoint_every": cfg.checkpoint_every, "curriculum": curriculum(cfg)}
 
 
 def execute_seeds(cfg) -> list[dict]:
@@ -161,11 +165,8 @@ def execute_seeds(cfg) -> list[dict]:
         datasets = [_load_data(r) for r in todo]
         results = train_parallel(
             [r.model for r in todo], datasets, [r.generator for r in todo],
-            epochs=cfg.profile.epochs, batch_size=cfg.profile.batch_size, lr=cfg.profile.lr,
-            weight_decay=cfg.profile.weight_decay, device=todo[0].device, progress=cfg.progress,
-            checkpoint_every=cfg.checkpoint_every, resume=resume,
-            save_state=lambda state: save_checkpoint(ckpt, {**state, "seeds": seeds}),
-            curriculum=curriculum(cfg))
+            device=todo[0].device, resume=resume, **training_options(cfg),
+            save_state=lambda state: save_checkpoint(ckpt, {**state, "seeds": seeds}))
         for run, result in zip(todo, results):
             try:
                 if isinstance(result, TrainingDiverged):

@@ -53,7 +53,8 @@ class BlurCurriculum:
         sigma = self.sigma_at(epoch)
         if sigma <= 0.0:
             return batch
-        return {**batch, "x": gaussian_blur(batch["x"], sigma), "x_next": gaussian_blur(batch["x_next"], sigma)}
+        x, x_next = gaussian_blur(torch.stack([batch["x"], batch["x_next"]]), sigma)  # one call
+        return {**batch, "x": x, "x_next": x_next}
 
 
 def gaussian_blur(images: torch.Tensor, sigma: float) -> torch.Tensor:

@@ -121,21 +121,16 @@ def test_goal_is_in_its_goal_region(name):
     assert d.regression_features(goal).shape[0] == 5
 
 
-@pytest.mark.parametrize("name, state, expected", [
-    ("planar", [[36.0, 39.0]], 1.5),            # 3 px from the goal (36, 36), radius 2 px
-    ("pendulum", [[np.pi / 12, 5.0]], 0.5),     # half the pi/6 band; the velocity is free
-    ("cartpole", None, 2.0),                    # the cart at twice its band, the pole upright
+@pytest.mark.parametrize("name, state, goal, expected", [
+    ("planar", lambda d: [36.0, 39.0], [36.0, 36.0], 1.5),        # 3 px away, radius 2 px
+    ("pendulum", lambda d: [np.pi / 12, 5.0], [0.0, 0.0], 0.5),   # half the pi/6 band; velocity free
+    ("cartpole", lambda d: [2.0 * float(d.params["goal_x"]), 0.0, 0.0, 0.0], [0.0] * 4, 2.0),
 ])
-def test_goal_error_is_the_distance_in_units_of_the_goal_region(name, state, expected):
+def test_goal_error_is_the_distance_in_units_of_the_goal_region(name, state, goal, expected):
     d = domain_of(name)
-    _, goal = d.start_goal(np.random.default_rng(4), 1)
-    if name == "planar":
-        goal = np.array([[36.0, 36.0]])
-    if state is None:
-        state = [[2.0 * float(d.params["goal_x"]), 0.0, 0.0, 0.0]]
-    err = d.goal_error(np.array(state), goal)
-    np.testing.assert_allclose(err, [expected])
-    assert d.in_goal(np.array(state), goal).tolist() == [expected <= 1.0]
+    s, g = np.array([state(d)]), np.array([goal])
+    np.testing.assert_allclose(d.goal_error(s, g), [expected])
+    assert d.in_goal(s, g).tolist() == [expected <= 1.0]
 
 
 @pytest.mark.parametrize("name", NAMES)
