@@ -84,6 +84,25 @@ def test_obstacle_radius_and_agent_size_params_change_the_geometry():
     np.testing.assert_array_equal(d.valid(s), closed_form_valid(s, radius=4.0, half=1.5))
 
 
+@pytest.mark.parametrize("core", [0.0, 1.0])
+def test_obstacle_collision_radius_blocks_with_its_own_radius_and_draws_the_same_discs(core, planar):
+    """obstacle_collision_radius: the discs are drawn at obstacle_radius as before, but block
+    the agent only within `core` px (0: not at all); the walls still block."""
+    d = Planar({"obstacle_collision_radius": core}, 0.0)
+    s = np.random.default_rng(2).uniform(0.0, 40.0, size=(5000, 2))
+    if core > 0:
+        s = s[boundary_distance(s, radius=core) > 1e-3]
+        np.testing.assert_array_equal(d.valid(s), closed_form_valid(s, radius=core))
+    else:
+        inside = np.all((s > 1.0) & (s < SIZE - 1.0), axis=1)
+        np.testing.assert_array_equal(d.valid(s), inside)
+    probe = np.array([[20.5, 16.6], [5.0, 5.0]])
+    np.testing.assert_array_equal(d.render(probe), planar.render(probe))   # same pixels
+    # the default rejects this move into the obstacle at (20.5, 13.5); without a core it is made
+    moved = d.step(probe[:1], np.array([[0.0, -3.0]]), rng=None)
+    np.testing.assert_allclose(moved, [[20.5, 13.6]] if core == 0 else probe[:1])
+
+
 def test_moves_into_obstacle_and_wall_are_rejected_free_moves_exact(planar):
     s = np.array([
         [20.5, 16.6],   # u=(0,-3) -> (20.5, 13.6): inside the obstacle at (20.5, 13.5)

@@ -27,6 +27,7 @@ OBSTACLE_CENTRES = ((20.5, 5.5), (20.5, 13.5), (20.5, 27.5), (20.5, 35.5), (10.5
 
 DEFAULT_PARAMS: dict[str, Any] = {
     "obstacle_radius": 2.5,               # px
+    "obstacle_collision_radius": None,    # px; None: obstacle_radius (0: drawn, not blocking)
     "obstacle_centres": [list(c) for c in OBSTACLE_CENTRES],
     "agent_size": 2.0,                    # side of the agent square, px
     "action_limit": 3.0,                  # u in [-limit, limit]^2 px per step
@@ -73,12 +74,22 @@ def planar_mjcf(params: dict) -> str:
     w = WALL_THICKNESS
     z = 1.0  # all collision geoms overlap in z: the test is effectively 2-D
 
+    r_hit = p["obstacle_collision_radius"]
+    r_hit = r_obs if r_hit is None else float(r_hit)
+    collide = int(r_hit == r_obs)       # the drawn disc is the blocker, or only drawn
     obstacles = "\n".join(
         f'    <geom name="obstacle{k}" type="cylinder" size="{r_obs} {z}" '
-        f'pos="{col} {-row} {z}" rgba="1 1 1 1" contype="1" conaffinity="1" '
+        f'pos="{col} {-row} {z}" rgba="1 1 1 1" contype="{collide}" conaffinity="{collide}" '
         f'group="{_OBSTACLE_GROUP}"/>'
         for k, (row, col) in enumerate(p["obstacle_centres"])
     )
+    if not collide and r_hit > 0:       # an undrawn blocking core of another radius
+        obstacles += "\n" + "\n".join(
+            f'    <geom name="obstacle_core{k}" type="cylinder" size="{r_hit} {z}" '
+            f'pos="{col} {-row} {z}" rgba="0 0 0 1" contype="1" conaffinity="1" '
+            f'group="{_WALL_GROUP}"/>'
+            for k, (row, col) in enumerate(p["obstacle_centres"])
+        )
     # (name, centre x, centre y, half size x, half size y): four boxes just outside the border
     walls = [
         ("wall_left", -w / 2, -half, w / 2, half + w),
