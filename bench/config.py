@@ -64,6 +64,7 @@ class EnvConfig:
     transition: TransitionConfig = field(default_factory=TransitionConfig)
     physics: Dict[str, Any] = field(default_factory=dict)       # domain parameters
     blur: BlurConfig = field(default_factory=BlurConfig)        # training-image curriculum
+    eigenmap_epochs: int = 0               # encoder started on the data's eigenmap (bench/eigenmap.py); 0: off
     model_params: Dict[str, Any] = field(default_factory=dict)  # per-model overrides, e.g. rce:
 
 
@@ -177,6 +178,8 @@ def validate(cfg) -> None:
     _check(cfg.env.blur.sigma >= 0, "env.blur.sigma", cfg.env.blur.sigma, "a float >= 0 (px; 0: off)")
     _check(0 <= cfg.env.blur.fraction <= 1, "env.blur.fraction", cfg.env.blur.fraction,
            "a float in [0, 1] (the share of the epochs over which the blur shrinks to none)")
+    _check(cfg.env.eigenmap_epochs >= 0, "env.eigenmap_epochs", cfg.env.eigenmap_epochs,
+           "an integer >= 0 (0: off)")
     _check(cfg.plan.episodes >= 1, "plan.episodes", cfg.plan.episodes, "an integer >= 1")
     _check(cfg.train.parallel_seeds >= 1, "train.parallel_seeds", cfg.train.parallel_seeds,
            "an integer >= 1 (1: one seed per process)")

@@ -26,6 +26,7 @@ from tqdm.auto import tqdm
 from bench.config import derived_sizes, noise_label, validate
 from bench.data import load_or_generate
 from bench.domains import build_domain
+from bench.eigenmap import eigenmap, fit_encoder_to
 from bench.episodes import run_episodes
 from bench.evaluate import latent_means, linear_r2, prediction_losses
 from bench.io import atomic_write, atomic_write_json, atomic_write_text, check_writable
@@ -122,6 +123,8 @@ def execute(cfg) -> dict:
     try:
         if run.entry.learned:
             train_set = _load_data(run)
+            if run.resume is None:
+                _eigenmap_start(run, train_set)
             result = train(run.model, train_set, device=run.device, generator=run.generator,
                            resume=run.resume, **training_options(cfg),
                            save_state=lambda state: save_checkpoint(run.stage / "checkpoint.pt", state))
@@ -163,6 +166,9 @@ def execute_seeds(cfg) -> list[dict]:
         ckpt = todo[0].final.with_name(f"seeds={seeds[0]}-{seeds[-1]}.group_checkpoint.pt")
         resume = _group_resume(ckpt, todo)
         datasets = [_load_data(r) for r in todo]
+        if resume is None:
+            for run, data in zip(todo, datasets):
+                _eigenmap_start(run, data)
         results = train_parallel(
             [r.model for r in todo], datasets, [r.generator for r in todo],
             device=todo[0].device, resume=resume, **training_options(cfg),
@@ -253,6 +259,21 @@ def _load_data(run: _Run):
     run.test_set = load_or_generate(run.domain, run.sizes.n_test, run.cfg.seed, "test", cache)
     run.metrics["data_seconds"] = time.perf_counter() - t0
     return train_set
+
+
+def _eigenmap_start(run: _Run, train_set) -> None:
+    """env.eigenmap_epochs > 0: the encoder's means fitted to the training data's eigenmap
+    before training (bench/eigenmap.py); its own data order, so training's is unchanged."""
+    epochs = int(run.cfg.env.eigenmap_epochs)
+    if epochs <= 0:
+        return
+    t0 = time.perf_counter()
+    targets, mask = eigenmap(train_set, int(run.cfg.env.n_z))
+    run.metrics["eigenmap_error"] = fit_encoder_to(
+        run.model, train_set, targets, mask, epochs=epochs, batch_size=int(run.cfg.profile.batch_size),
+        lr=float(run.cfg.profile.lr), device=run.device, progress=run.cfg.progress,
+        generator=torch.Generator().manual_seed(int(run.cfg.seed) + 1))
+    run.metrics["eigenmap_seconds"] = time.perf_counter() - t0
 
 
 def _evaluate(run: _Run, result) -> None:

@@ -1,0 +1,113 @@
+"""The eigenmap start of the encoder (bench/eigenmap.py, env.eigenmap_epochs)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from omegaconf import OmegaConf
+
+from bench.cli import compose
+from bench.config import ConfigError, validate
+from bench.data import Dataset
+from bench.eigenmap import eigenmap, fit_encoder_to
+from bench.evaluate import linear_r2
+from rce.model import RCE
+
+SIDE = 16
+
+
+def _images(pos: np.ndarray) -> np.ndarray:
+    """uint8 [n, 1, SIDE, SIDE]: a 2x2 agent at integer (row, col), and a static lit block
+    (lit in every image, like planar's obstacles) that the graph must ignore."""
+    out = np.zeros((len(pos), 1, SIDE, SIDE), dtype=np.uint8)
+    out[:, 0, 7:9, 0:2] = 255
+    for k, (r, c) in enumerate(pos):
+        out[k, 0, r : r + 2, c : c + 2] = 255
+    return out
+
+
+def _grid_walk(n=600, seed=0) -> Dataset:
+    """Random positions on the free grid and one random step of -1, 0 or 1 per coordinate."""
+    rng = np.random.default_rng(seed)
+    s = rng.integers(0, SIDE - 1, size=(n, 2))
+    u = rng.integers(-1, 2, size=(n, 2))
+    s_next = np.clip(s + u, 0, SIDE - 2)
+    return Dataset(x=torch.as_tensor(_images(s)), u=torch.as_tensor(u, dtype=torch.float32),
+                   x_next=torch.as_tensor(_images(s_next)), s=torch.as_tensor(s, dtype=torch.float64),
+                   s_next=torch.as_tensor(s_next, dtype=torch.float64))
+
+
+def test_eigenmap_of_a_grid_walk_recovers_the_positions_without_them():
+    data = _grid_walk()
+    targets, mask = eigenmap(data, 2)
+    assert targets.shape == (2 * len(data), 2) and mask.all()
+    states = torch.cat([data.s, data.s_next])
+    # an unfolded map: the eigenvectors of a square are cosines of the coordinates, so a linear
+    # read-out explains most but not all of the positions
+    assert linear_r2(targets.double(), states) > 0.8
+    torch.testing.assert_close(targets.mean(0), torch.zeros(2), atol=1e-5, rtol=0)
+    torch.testing.assert_close(targets.std(0, unbiased=False), torch.ones(2), atol=1e-4, rtol=0)
+    again, _ = eigenmap(data, 2)
+    torch.testing.assert_close(again, targets)                        # deterministic
+
+
+def test_an_isolated_transition_gets_no_target():
+    data = _grid_walk(n=300)
+    # the last sample: agent off the walk's rows at both ends, so it overlaps nothing else
+    x = data.x.clone()
+    x_next = data.x_next.clone()
+    x[-1] = 0
+    x[-1, 0, 7:9, 0:2] = 255        # only the static block: no moving pixel
+    x_next[-1] = x[-1]
+    lonely = Dataset(x=x, u=data.u, x_next=x_next, s=data.s, s_next=data.s_next)
+    targets, mask = eigenmap(lonely, 2)
+    assert not mask[len(data) - 1] and not mask[2 * len(data) - 1] and int(mask.sum()) == 2 * len(data) - 2
+    assert torch.all(targets[~mask] == 0)
+
+
+def test_dense_images_are_refused_with_the_setting_to_change():
+    rng = np.random.default_rng(0)
+    x = torch.as_tensor((rng.random((400, 1, 8, 8)) < 0.45) * 255, dtype=torch.uint8)
+    dense = Dataset(x=x, u=torch.zeros(400, 2), x_next=x.flip(0), s=torch.zeros(400, 2),
+                    s_next=torch.zeros(400, 2))
+    with pytest.raises(ValueError, match="env.eigenmap_epochs=0"):
+        eigenmap(dense, 2)
+
+
+def test_fitting_moves_only_the_encoder_towards_the_targets():
+    data = _grid_walk(n=200)
+    targets, mask = eigenmap(data, 2)
+    net = OmegaConf.create({"kind": "mlp", "encoder_hidden": [32], "decoder_hidden": [32]})
+    trans = OmegaConf.create({"l1": 8, "l2": 4, "l3": 8, "l5": 8, "l6": 8})
+    torch.manual_seed(0)
+    model = RCE((1, SIDE, SIDE), 2, 2, net, trans)
+    before = {k: v.clone() for k, v in model.state_dict().items()}
+    errors = [fit_encoder_to(model, data, targets, mask, epochs=e, batch_size=32, lr=1e-2,
+                             device=torch.device("cpu"), generator=torch.Generator().manual_seed(0),
+                             progress=False) for e in (1, 20)]
+    assert errors[1] < 0.5 * errors[0]
+    after = model.state_dict()
+    moved = {k for k in before if not torch.equal(before[k], after[k])}
+    assert moved and all(k.startswith("encoder.") for k in moved)
+
+
+def test_a_negative_eigenmap_epochs_is_rejected_and_planar_has_it_off():
+    with pytest.raises(ConfigError, match="env.eigenmap_epochs"):
+        validate(compose(["env.eigenmap_epochs=-1"]))
+    assert compose(["env=planar"]).env.eigenmap_epochs == 0
+
+
+@pytest.mark.parametrize("parallel", [1, 2])
+def test_a_run_with_the_eigenmap_start_records_its_fit(tmp_path, parallel):
+    """Both trainers' paths (one seed, a parallel group) start the encoder on the eigenmap."""
+    from bench.runner import execute_all
+
+    cfg = compose(["model=e2c", "env=planar", "profile=smoke", "env.eigenmap_epochs=2",
+                   f"train.parallel_seeds={parallel}", "record=false", "progress=false",
+                   f"results_dir={tmp_path}"])
+    for metrics in execute_all(cfg):
+        assert metrics["status"] == "ok" and np.isfinite(metrics["eigenmap_error"])
+        assert metrics["eigenmap_seconds"] > 0
+    plain = execute_all(compose(["model=e2c", "env=planar", "profile=smoke", "record=false",
+                                 "progress=false", f"results_dir={tmp_path / 'plain'}"]))
+    assert "eigenmap_error" not in plain[0]
