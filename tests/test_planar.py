@@ -62,6 +62,11 @@ def test_defaults_and_registry():
     assert build_domain("planar", {"action_limit": 2.0}, 1.5).action_high[0] == 2.0
 
 
+def test_a_negative_collision_radius_is_an_error():
+    with pytest.raises(ValueError, match="obstacle_collision_radius"):
+        Planar({"obstacle_collision_radius": -1.0}, 0.0)
+
+
 def test_unknown_param_is_an_error():
     with pytest.raises(ValueError, match="obstacle_radius"):
         Planar({"obstacle_radus": 3.0}, 0.0)

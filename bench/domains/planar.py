@@ -50,7 +50,12 @@ def planar_params(params: dict) -> dict:
         raise ValueError(
             f"unknown planar params {sorted(unknown)}; valid: {', '.join(sorted(DEFAULT_PARAMS))}"
         )
-    return {**DEFAULT_PARAMS, **params}
+    out = {**DEFAULT_PARAMS, **params}
+    core = out["obstacle_collision_radius"]
+    if core is not None and not float(core) >= 0:
+        raise ValueError(f"planar obstacle_collision_radius must be null (the drawn radius) or a "
+                         f"float >= 0 px (0: passable), got {core!r}")
+    return out
 
 
 def planar_mjcf(params: dict) -> str:
