@@ -75,32 +75,29 @@ def eigenmap(data: Dataset, n_z: int) -> tuple[torch.Tensor, torch.Tensor]:
 
 
 def fit_encoder_to(model: LatentModel, data: Dataset, targets: torch.Tensor, mask: torch.Tensor,
-                   *, epochs: int,
-                   batch_size: int, lr: float, device: torch.device, generator: torch.Generator,
+                   *, epochs: int, batch_size: int, lr: float, device: torch.device, generator: torch.Generator,
                    progress: bool = True) -> float:
     """Adam on the squared error of the encoder's means to `targets` (eigenmap's layout) over
     the observations x_t and x_{t+1} where `mask` is True; only the encoder moves. Returns the
     last epoch's mean error."""
     data = data.resident(device)
+    frames = torch.cat([data.x, data.x_next])                          # [2N, C, H, W], targets' rows
     targets = targets.to(device)
-    n = len(data)
-    chosen = torch.nonzero(mask).squeeze(1)                            # observation indices
+    chosen = torch.nonzero(mask).squeeze(1).to(device)                 # observation indices
     opt = torch.optim.Adam(model.encoder.parameters(), lr=lr)
     model.train()
     last = float("nan")
     for _ in tqdm(range(epochs), desc="eigenmap start", unit="epoch",
                   disable=None if progress else True, leave=False):
-        order = chosen[torch.randperm(len(chosen), generator=generator)]
-        total, count = 0.0, 0
+        order = chosen[torch.randperm(len(chosen), generator=generator).to(device)]
+        total = torch.zeros((), device=device)
         for lo in range(0, len(order), batch_size):
             idx = order[lo : lo + batch_size]
-            now, nxt = idx[idx < n], idx[idx >= n] - n
-            x = torch.cat([data.batch(now, device)["x"], data.batch(nxt, device)["x_next"]])
-            mu, _ = model.encoder(x)
-            loss = ((mu - targets[torch.cat([now, nxt + n]).to(device)]) ** 2).sum(1).mean()
+            mu, _ = model.encoder(as_float_images(frames[idx]))
+            loss = ((mu - targets[idx]) ** 2).sum(1).mean()
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
-            total, count = total + float(loss.detach()) * len(idx), count + len(idx)
-        last = total / max(count, 1)
+            total += loss.detach() * len(idx)
+        last = float(total) / max(len(order), 1)                       # one host sync per epoch
     return last

@@ -55,6 +55,7 @@ def planar_params(params: dict) -> dict:
     if core is not None and not float(core) >= 0:
         raise ValueError(f"planar obstacle_collision_radius must be null (the drawn radius) or a "
                          f"float >= 0 px (0: passable), got {core!r}")
+    out["obstacle_collision_radius"] = float(out["obstacle_radius"] if core is None else core)
     return out
 
 
@@ -79,8 +80,7 @@ def planar_mjcf(params: dict) -> str:
     w = WALL_THICKNESS
     z = 1.0  # all collision geoms overlap in z: the test is effectively 2-D
 
-    r_hit = p["obstacle_collision_radius"]
-    r_hit = r_obs if r_hit is None else float(r_hit)
+    r_hit = p["obstacle_collision_radius"]   # resolved by planar_params
     collide = int(r_hit == r_obs)       # the drawn disc is the blocker, or only drawn
     obstacles = "\n".join(
         f'    <geom name="obstacle{k}" type="cylinder" size="{r_obs} {z}" '
