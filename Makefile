@@ -10,9 +10,12 @@ JOBS ?=                      # parallel runs (joblib); empty: one per core
 SWEEP_ARGS ?=                # more overrides, e.g. hydra/launcher=slurm device=cuda
 TABLES := table1 table2 table3 table4
 
-.PHONY: help install egl test smoke bench tables $(TABLES)
+.PHONY: help install lock upgrade egl test smoke bench tables $(TABLES)
 help:
-	@echo "make install   set up: EGL libraries (apt, if missing), CPU torch 2.13.0 (if no torch), rce-bench[dev]"
+	@echo "make install   set up: EGL libraries (apt, if missing), CPU torch 2.13.0 (if no torch), then every"
+	@echo "               dependency at its version in requirements.lock, and rce-bench itself (editable)"
+	@echo "make lock      requirements.lock again from pyproject.toml's ranges (keeps the pins that still fit)"
+	@echo "make upgrade   the newest versions the ranges allow: installed, tested, then written to the lock"
 	@echo "make test      the test suite (pytest)"
 	@echo "make smoke     one tiny end-to-end run per model on planar"
 	@echo "make bench     the benchmark: results/bench/<host>-<date>.json (BENCH_ARGS='parts=train env=planar ...')"
@@ -21,9 +24,32 @@ help:
 	@echo "               PROFILE=paper (default, days on 2 CPUs) | quick (5 seeds, fewer epochs) | smoke"
 	@echo "               JOBS=N parallel runs; SWEEP_ARGS='hydra/launcher=slurm ...' for a cluster"
 
+# Every dependency, direct and transitive, at the exact version of requirements.lock (made by
+# pip-compile from pyproject.toml's ranges; `make upgrade` moves it). torch first: the CPU
+# build 2.13.0, which these machines serve from local disk (any other torch pulls a CUDA build).
+LOCK := requirements.lock
+PIP_COMPILE = $(PY) -m piptools compile --quiet --extra dev --strip-extras --no-emit-index-url \
+	--no-emit-find-links --constraint constraints.in pyproject.toml
 install: egl
 	@$(PY) -c "import torch" 2>/dev/null || $(PIP) install torch==2.13.0
-	$(PIP) install -e '.[dev]'
+	$(PIP) install -r $(LOCK)
+	$(PIP) install --no-deps -e .
+
+# the lock again from pyproject.toml, keeping every pin that still fits (after editing a range)
+lock:
+	@$(PY) -c "import piptools" 2>/dev/null || $(PIP) install 'pip-tools>=7.4,<8'
+	CUSTOM_COMPILE_COMMAND="make lock" $(PIP_COMPILE) --output-file $(LOCK)
+
+# a deliberate upgrade: the newest versions the ranges allow, installed and tested, and only
+# then written to the lock (on failure the lock is unchanged and the candidate kept beside it)
+upgrade:
+	@$(PY) -c "import piptools" 2>/dev/null || $(PIP) install 'pip-tools>=7.4,<8'
+	cp $(LOCK) $(LOCK).new
+	CUSTOM_COMPILE_COMMAND="make lock" $(PIP_COMPILE) --upgrade --output-file $(LOCK).new
+	$(PIP) install -r $(LOCK).new && $(PIP) install --no-deps -e .
+	@if $(MAKE) --no-print-directory test; then mv $(LOCK).new $(LOCK); \
+	  echo "$(LOCK) upgraded (git diff $(LOCK) shows what moved)"; \
+	else echo "the tests fail with the upgraded versions: $(LOCK) is unchanged, the candidate is $(LOCK).new; make install goes back"; exit 1; fi
 
 # MuJoCo renders headless through EGL (Mesa llvmpipe on a CPU-only machine)
 egl:

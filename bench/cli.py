@@ -20,6 +20,7 @@ one-paragraph message and exit code 2, before anything is written to results/.
 from __future__ import annotations
 
 import logging
+import math
 import os
 import sys
 from pathlib import Path
@@ -70,6 +71,23 @@ def check_group_overrides(overrides: list[str]) -> None:
                     raise UsageError(f"unknown {key} {choice!r}; valid: {', '.join(group_options(key))}")
 
 
+def check_added_keys(overrides: list[str]) -> None:
+    """A key added with `+` (or `++`) must be one the schema knows: Hydra would add any name
+    and the run would ignore it. Below an open mapping of the schema (env.physics, model.params,
+    env.model_params) the keys are the consumer's to check (a domain rejects unknown params)."""
+    from bench.config import known_key
+
+    for item in overrides:
+        if not item.startswith("+"):
+            continue
+        key = override_key(item)
+        if key == "experiment" or key.startswith("hydra.") or "=" not in item:
+            continue
+        problem = known_key(key)
+        if problem:
+            raise UsageError(problem)
+
+
 def compose(overrides: list[str], hydra_node: bool = False):
     """The run's config: conf/config.yaml + overrides, validated against the typed schema
     (with `hydra_node`, also the hydra node: sweeper params, launcher)."""
@@ -82,6 +100,7 @@ def compose(overrides: list[str], hydra_node: bool = False):
 
     overrides = experiment_overrides(overrides)
     check_group_overrides(overrides)
+    check_added_keys(overrides)
     register_configs()
     try:
         with initialize_config_dir(config_dir=str(CONF_DIR), version_base=None):
@@ -106,7 +125,7 @@ def _one_paragraph(err: BaseException) -> str:
 
 
 def cmd_run(args: list[str]) -> int:
-    from bench.config import ConfigError
+    from bench.config import ConfigError, validate
 
     multirun = any(a in ("-m", "--multirun") for a in args)
     overrides = [a for a in args if a not in ("-m", "--multirun")]
@@ -115,8 +134,11 @@ def cmd_run(args: list[str]) -> int:
     cfg = compose(overrides)
     from bench.registry import UnknownNameError
     from bench.runner import execute_all
+    from bench.sweep import run_plan_line
 
     try:
+        validate(cfg)
+        print(run_plan_line(cfg), flush=True)
         done = execute_all(cfg)
     except (ConfigError, UnknownNameError, OSError, ValueError) as err:
         raise UsageError(str(err)) from None
@@ -202,9 +224,9 @@ def _check_grid(plan) -> None:
                                   ("env", run.env, group_options("env"))):
             if value not in valid:
                 raise UsageError(f"unknown {key} {value!r}; valid: {', '.join(valid)}")
-        if run.noise < 0 or run.seed < 0:
+        if not (math.isfinite(run.noise) and run.noise >= 0) or run.seed < 0:
             raise UsageError(f"invalid value in the grid: noise={run.noise:g} seed={run.seed}; "
-                             f"valid: noise a float >= 0, seed an integer >= 0")
+                             f"valid: noise a finite float >= 0, seed an integer >= 0")
 
 
 def cmd_table(args: list[str]) -> int:
@@ -318,6 +340,45 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("rce-bench: interrupted", file=sys.stderr)
         return 130
+    except Exception as err:  # noqa: BLE001 - an internal error: one paragraph, traceback to a file
+        if os.environ.get("HYDRA_FULL_ERROR") == "1" or os.environ.get("RCE_BENCH_DEBUG") == "1":
+            raise
+        print(internal_error(err, args), file=sys.stderr)
+        return 1
+
+
+DEBUG_SWITCH = "HYDRA_FULL_ERROR=1"
+
+
+def internal_error(err: BaseException, args: list[str]) -> str:
+    """An unexpected error as one short paragraph: what failed, in which stage, and where the
+    full traceback was saved (the run's folder, `error.log`; else a file in the temp folder)."""
+    import tempfile
+    import time
+    import traceback
+
+    stage = getattr(err, "rce_stage", None)
+    log_dir = getattr(err, "rce_log_dir", None)
+    text = "".join(traceback.format_exception(type(err), err, err.__traceback__))
+    header = f"rce-bench {' '.join(args)}\n{time.strftime('%Y-%m-%d %H:%M:%S')}\n\n"
+    where = None
+    for folder in ([Path(log_dir)] if log_dir is not None else []) + [Path(tempfile.gettempdir())]:
+        path = folder / ("error.log" if folder == log_dir else f"rce-bench-error-{os.getpid()}.log")
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+            path.write_text(header + text)
+            where = path
+            break
+        except OSError:
+            continue
+    message = str(err).splitlines()[0] if str(err) else ""
+    what = f"{type(err).__name__}: {message}" if message else type(err).__name__
+    in_stage = f" in stage '{stage}'" if stage else ""
+    saved = (f"The full traceback is in {where}" if where else "The traceback could not be saved")
+    resume = (" A run's finished training is kept in its folder: the same command resumes it."
+              if stage in ("evaluate", "plan", "write") else "")
+    return (f"rce-bench: internal error{in_stage} ({args[0] if args else ''}): {what}. This is a "
+            f"bug, not bad input. {saved}; {DEBUG_SWITCH} shows it here.{resume}")
 
 
 if __name__ == "__main__":

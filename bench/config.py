@@ -5,6 +5,7 @@ fails at start. `validate` adds the checks a type cannot express (ranges, device
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any, Dict, List, Optional
 
@@ -142,9 +143,36 @@ class Config:
     record: bool = True                    # write recording.rrd and latent_map.png into the run
 
 
+def known_key(dotted: str) -> str | None:
+    """None when `dotted` names a key of the Config schema (or lies below one of its open
+    mappings, Dict[str, Any]: their consumers check those keys), else the error text, naming
+    the valid keys at the level where the name is unknown."""
+    import dataclasses
+
+    node: Any = Config
+    path: list[str] = []
+    for part in dotted.split("."):
+        if not dataclasses.is_dataclass(node):
+            return None                      # an open mapping (physics, params) or a list
+        fields = {f.name: f for f in dataclasses.fields(node)}
+        if part not in fields:
+            where = ".".join(path) or "the top level"
+            return (f"unknown config key {dotted!r}: {where} has no key {part!r}; valid: "
+                    f"{', '.join(sorted(fields))}")
+        path.append(part)
+        hint = fields[part].type
+        node = _SCHEMAS.get(hint if isinstance(hint, str) else getattr(hint, "__name__", ""))
+    return None
+
+
 def register_configs() -> None:
     ConfigStore.instance().store(name="schema", node=Config)
 
+
+# the schema's nested dataclasses by their annotation (field types are strings here:
+# `from __future__ import annotations`)
+_SCHEMAS = {c.__name__: c for c in (NetConfig, TransitionConfig, BlurConfig, EnvConfig, ModelConfig,
+                                    ProfileConfig, PlanConfig, TrainConfig, ExperimentConfig)}
 
 DEVICES = ("cpu", "cuda", "auto")
 JACOBIANS = ("model", "autodiff")
@@ -158,7 +186,8 @@ def _check(ok: bool, key: str, value: Any, valid: str) -> None:
 
 def validate(cfg) -> None:
     """Range and choice checks that the schema's types cannot express."""
-    _check(cfg.noise >= 0, "noise", cfg.noise, "a float >= 0 (the paper uses 0, 1, 2, 5)")
+    _check(math.isfinite(cfg.noise) and cfg.noise >= 0, "noise", cfg.noise,
+           "a finite float >= 0 (the paper uses 0, 1, 2, 5)")
     _check(cfg.seed >= 0, "seed", cfg.seed, "an integer >= 0")
     _check(cfg.device in DEVICES, "device", cfg.device, " | ".join(DEVICES))
     _check(cfg.threads >= 0, "threads", cfg.threads, "an integer >= 0 (0: all cores)")

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import logging
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -24,6 +25,7 @@ log = logging.getLogger(__name__)
 DATA_VERSION = 1
 TEST_SEED_OFFSET = 1_000_003  # the held-out split: same generator, another seed
 RENDER_CHUNK = 1024
+PROGRESS_SECONDS = 60.0      # at most this long between progress lines while generating
 FLOAT_BUDGET_BYTES = 1 << 30  # training images kept as float32 in memory up to 1 GiB (planar: 64 MB)
 
 
@@ -79,7 +81,11 @@ def generate(domain: Domain, n: int, seed: int) -> dict[str, np.ndarray]:
     s_next = domain.step(s, u, rng)
     x = np.empty((n, *domain.obs_shape), np.uint8)
     x_next = np.empty_like(x)
+    t0 = last = time.perf_counter()
     for lo in range(0, n, RENDER_CHUNK):
+        if time.perf_counter() - last >= PROGRESS_SECONDS:   # no terminal bar: a line a minute
+            last = time.perf_counter()
+            log.info("rendering: %d/%d samples, %.0f s", lo, n, last - t0)
         hi = min(n, lo + RENDER_CHUNK)
         # each state rendered once: x_t's newest frame is x_{t+1}'s oldest (domain.observe's
         # layout, frames oldest first; 3 renders per two-frame sample instead of 4)
@@ -109,7 +115,11 @@ def load_or_generate(domain: Domain, n: int, seed: int, split: str, cache_dir: P
     meta_path = path.with_suffix(".json")
     arrays = _read_cache(path, meta_path, key)
     if arrays is None:
+        log.info("generating the %s %s split: %d samples (cached in %s)", domain.name, split, n,
+                 path.parent)
+        t0 = time.perf_counter()
         arrays = generate(domain, n, split_seed)
+        log.info("generated the %s %s split in %.0f s", domain.name, split, time.perf_counter() - t0)
         atomic_write(path, lambda tmp: _save_npz(tmp, arrays))
         atomic_write_json(meta_path, {"key": key, "sha256": sha256_file(path)})
     return _to_dataset(arrays)

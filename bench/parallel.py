@@ -22,10 +22,9 @@ from typing import Callable, Sequence
 import torch
 from torch import Tensor, nn
 from torch.func import functional_call, stack_module_state, vmap
-from tqdm.auto import tqdm
 
 from bench.data import Dataset, as_float_images
-from bench.train import BlurCurriculum, TrainingDiverged, TrainResult, make_optimizer
+from bench.train import BlurCurriculum, TrainingDiverged, TrainProgress, TrainResult, make_optimizer
 from rce.latent import LatentModel
 
 log = logging.getLogger(__name__)
@@ -140,9 +139,9 @@ def train_parallel(models: Sequence[LatentModel], datasets: Sequence[Dataset],
         first_epoch, elapsed_before = int(resume["epoch"]), float(resume["seconds"])
         log.info("resuming %d seeds' training at epoch %d/%d", n_seeds, first_epoch, epochs)
     start = time.perf_counter() - elapsed_before
-    bar = tqdm(range(first_epoch, epochs), desc=f"train x{n_seeds} seeds", unit="epoch",
-               initial=first_epoch, total=epochs, disable=None if progress else True, leave=False)
-    for epoch in bar:
+    meter = TrainProgress(f"train x{n_seeds} seeds", epochs, math.ceil(n / batch_size),
+                          first_epoch, progress)
+    for epoch in range(first_epoch, epochs):
         stack.begin_epoch(epoch, epochs)
         order = torch.stack([torch.randperm(n, generator=g) for g in generators]).to(device)
         sums: dict[str, Tensor] = {}
@@ -155,6 +154,7 @@ def train_parallel(models: Sequence[LatentModel], datasets: Sequence[Dataset],
             for k, v in {"loss": loss, **terms}.items():
                 sums[k] = sums.get(k, 0.0) + v.detach()
             n_batches += 1
+            meter.batch(epoch, lambda: float(sums["loss"].mean()) / n_batches)
         seconds = time.perf_counter() - start
         means = {k: (v / n_batches).tolist() for k, v in sums.items()}   # one host sync per epoch
         for i in range(n_seeds):
@@ -171,9 +171,10 @@ def train_parallel(models: Sequence[LatentModel], datasets: Sequence[Dataset],
             break
         live = [h[-1]["loss"] for i, h in enumerate(histories) if i not in diverged and h]
         if live:
-            bar.set_postfix(loss=f"{sum(live) / len(live):.2f}")
+            meter.epoch_end(epoch, sum(live) / len(live))
         if save_state is not None and checkpoint_every > 0 and (epoch + 1) % checkpoint_every == 0:
             save_state(_group_state(params, opt, generators, histories, epoch + 1, seconds))
+    meter.close()
     seconds = time.perf_counter() - start
     results: list[TrainResult | TrainingDiverged] = []
     with torch.no_grad():

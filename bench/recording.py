@@ -22,7 +22,7 @@ import numpy as np
 import torch
 
 from bench.domains.base import Domain
-from bench.io import atomic_write
+from bench.io import atomic_write, atomic_write_json
 
 log = logging.getLogger(__name__)
 
@@ -248,7 +248,7 @@ def _blueprint(view: RunView, loss_keys: list[str], has_strips: bool):
     return rrb.Blueprint(
         rrb.Horizontal(rrb.Vertical(*left, row_shares=[3, 1][:len(left)]), rrb.Vertical(*right),
                        column_shares=[3, 2]),
-        rrb.TimePanel(timeline="step", play_state="following"),
+        rrb.TimePanel(timeline="step"),
         collapse_panels=False,
     )
 
@@ -434,6 +434,19 @@ def write_png(path: Path, *, cfg, view: RunView, episode) -> None:
 
 
 # --- the entry point the runner calls ---------------------------------------------------------
+class ArtifactsFailed(RuntimeError):
+    """Some optional files of a run could not be written; `failed` maps file -> reason."""
+
+    def __init__(self, failed: dict[str, str], written: dict[str, str]):
+        self.failed, self.written = failed, written
+        super().__init__("; ".join(f"{name}: {why}" for name, why in failed.items()))
+
+
+def _reason(err: BaseException) -> str:
+    text = str(err).splitlines()[0] if str(err) else ""
+    return f"{type(err).__name__}: {text}" if text else type(err).__name__
+
+
 def record_run(out_dir: Path, *, cfg, domain: Domain, model, test_set, episode, trace,
                history) -> dict:
     """Write out_dir/recording.rrd and out_dir/latent_map.png (each atomically) for one run.
@@ -441,18 +454,43 @@ def record_run(out_dir: Path, *, cfg, domain: Domain, model, test_set, episode, 
     model and test_set are None for the methods that learn nothing (oracle, random): their map
     is the true-state map and their trajectories the true states. episode may be None (a run
     whose training diverged): then only the map, the test strips and the losses are recorded.
-    Returns the two file names, relative to out_dir.
+    Returns the names of the files written, relative to out_dir. Each file is tried on its own:
+    ArtifactsFailed (carrying the files written and the reasons of the others) when any fails.
     """
     out_dir = Path(out_dir)
-    view = build_view(domain, model, episode, trace)
-    strips = test_strips(model, test_set) if model is not None and test_set is not None else None
-    history = list(history or [])
-    atomic_write(out_dir / RECORDING_FILE,
-                 lambda tmp: write_recording(tmp, cfg=cfg, domain=domain, view=view, strips=strips,
-                                             history=history, episode=episode))
-    atomic_write(out_dir / LATENT_MAP_FILE, lambda tmp: write_png(tmp, cfg=cfg, view=view,
-                                                                  episode=episode))
-    return {"recording": RECORDING_FILE, "latent_map": LATENT_MAP_FILE}
+    written: dict[str, str] = {}
+    failed: dict[str, str] = {}
+
+    def attempt(key: str, name: str, make) -> None:
+        try:
+            make()
+            written[key] = name
+        except Exception as err:  # noqa: BLE001 - an optional file: any failure is reported
+            log.debug("writing %s failed", name, exc_info=True)
+            failed[name] = _reason(err)
+
+    view: list[RunView] = []
+    strips: list = []
+
+    def prepare() -> None:
+        view.append(build_view(domain, model, episode, trace))
+        strips.append(test_strips(model, test_set) if model is not None and test_set is not None
+                      else None)
+
+    attempt("view", "latent map", prepare)
+    if view:
+        history = list(history or [])
+        attempt("recording", RECORDING_FILE, lambda: atomic_write(
+            out_dir / RECORDING_FILE,
+            lambda tmp: write_recording(tmp, cfg=cfg, domain=domain, view=view[0],
+                                        strips=strips[0], history=history, episode=episode)))
+        attempt("latent_map", LATENT_MAP_FILE, lambda: atomic_write(
+            out_dir / LATENT_MAP_FILE,
+            lambda tmp: write_png(tmp, cfg=cfg, view=view[0], episode=episode)))
+    written.pop("view", None)
+    if failed:
+        raise ArtifactsFailed(failed, written)
+    return written
 
 
 # --- rebuilding a finished run ----------------------------------------------------------------
@@ -610,7 +648,7 @@ def _run_dir_from_args(args: list[str]) -> Path:
 def rerun_env() -> dict[str, str]:
     """The environment for the `rerun` processes this tool starts, analytics off.
 
-    rerun 0.41 has no opt-out variable of its own: its analytics pipeline stays off when CI is
+    rerun (0.41 to 0.46) has no opt-out variable of its own: its analytics pipeline stays off when CI is
     set (or after `rerun analytics disable`, which changes the user's global config), so the
     child gets CI=1 and nothing else changes.
     """
@@ -628,15 +666,21 @@ def cmd_record(args: list[str]) -> int:
     import json
 
     path = _run_dir_from_args(args)
-    files, episode = record_from_checkpoint(path)
+    try:
+        files, episode = record_from_checkpoint(path)
+    except ArtifactsFailed as err:
+        print(f"rce-bench: error: could not write {' and '.join(err.failed)} in {path}: {err}",
+              file=sys.stderr)
+        return 1
     path = Path(path).resolve()
     note = ""
     metrics_file = path / "metrics.json"
     if metrics_file.is_file():
         try:
-            ran = json.loads(metrics_file.read_text()).get("plan_loss")
+            metrics = json.loads(metrics_file.read_text())
         except (OSError, ValueError):
-            ran = None
+            metrics = {}
+        ran = metrics.get("plan_loss")
         now = float(np.mean(episode.plan_loss))
         if ran is not None:
             same = np.isclose(now, ran, rtol=1e-6, atol=1e-9)
@@ -645,6 +689,10 @@ def cmd_record(args: list[str]) -> int:
             if not same:
                 log.warning("the re-planned episode differs from the run's: planning loss "
                             "%.6f vs %.6f", now, ran)
+        if "artifacts_failed" in metrics:   # the files a run could not write now exist
+            metrics.pop("artifacts_failed")
+            metrics["files"] = files
+            atomic_write_json(metrics_file, metrics)
     print(f"wrote {path / files['recording']} and {path / files['latent_map']}{note}")
     return 0
 

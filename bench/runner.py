@@ -32,7 +32,8 @@ from bench.evaluate import latent_means, linear_r2, prediction_losses
 from bench.io import atomic_write, atomic_write_json, atomic_write_text, check_writable
 from bench.models import MODELS, build_model
 from bench.parallel import train_parallel
-from bench.recording import record_run
+from bench.recording import ArtifactsFailed, record_run
+from bench.stages import stage
 from bench.train import BlurCurriculum, TrainingDiverged, history_csv, train
 
 log = logging.getLogger(__name__)
@@ -52,20 +53,34 @@ def resolve_device(name: str) -> torch.device:
     return torch.device(name)
 
 
-def versions() -> dict[str, str]:
-    import dm_control
-    import hydra
-    import mujoco
+# every distribution that can change a run's numbers or its files (metrics.json "versions")
+VERSIONED = ("torch", "numpy", "mujoco", "dm-control", "dm-env", "hydra-core", "omegaconf",
+             "rerun-sdk", "pandas", "scipy", "gymnasium", "matplotlib", "rce-bench")
+LOCK_FILE = Path(__file__).resolve().parent.parent / "requirements.lock"
 
-    out = {"python": platform.python_version(), "torch": torch.__version__,
-           "mujoco": mujoco.__version__, "dm_control": getattr(dm_control, "__version__", "?"),
-           "hydra": hydra.__version__, "numpy": np.__version__}
+
+def lock_hash(path: Path = LOCK_FILE) -> str:
+    """sha256 of the lock file the install came from ("" where the checkout has none)."""
+    import hashlib
+
     try:
-        from importlib.metadata import version
+        return hashlib.sha256(path.read_bytes()).hexdigest()
+    except OSError:
+        return ""
 
-        out["rce_bench"] = version("rce-bench")
-    except Exception:  # noqa: BLE001 - not installed as a distribution (running from a checkout)
-        out["rce_bench"] = "unknown"
+
+def versions() -> dict[str, str]:
+    """Python, each VERSIONED distribution as installed ("not installed" where absent), the
+    lock file's hash and the checkout's git commit."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    out = {"python": platform.python_version()}
+    for name in VERSIONED:
+        try:
+            out[name] = version(name)
+        except PackageNotFoundError:
+            out[name] = "not installed"
+    out["requirements_lock_sha256"] = lock_hash()
     try:
         out["git"] = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
                                     text=True, cwd=Path(__file__).parent, timeout=5).stdout.strip()
@@ -117,22 +132,29 @@ def execute_all(cfg) -> list[dict]:
 def execute(cfg) -> dict:
     """Do one run (seed cfg.seed) and return its metrics (also written to <run dir>/metrics.json);
     execute_all is the entry point that honours train.parallel_seeds."""
-    run = _begin(cfg)
+    with stage("start"):
+        run = _begin(cfg)
     if isinstance(run, dict):
         return run
     try:
         if run.entry.learned:
-            train_set = _load_data(run)
-            if run.resume is None:
-                _eigenmap_start(run, train_set)
-            result = train(run.model, train_set, device=run.device, generator=run.generator,
-                           resume=run.resume, **training_options(cfg),
-                           save_state=lambda state: save_checkpoint(run.stage / "checkpoint.pt", state))
-            _evaluate(run, result)
-        _plan_run(run)
+            with stage("data", run.stage):
+                train_set = _load_data(run)
+            with stage("train", run.stage):
+                if run.resume is None:
+                    _eigenmap_start(run, train_set)
+                result = train(run.model, train_set, device=run.device, generator=run.generator,
+                               resume=run.resume, **training_options(cfg),
+                               save_state=lambda state: save_checkpoint(run.stage / "checkpoint.pt",
+                                                                        state))
+            with stage("evaluate", run.stage):
+                _evaluate(run, result)
+        with stage("plan", run.stage):
+            _plan_run(run)
     except TrainingDiverged as err:
         _diverged(run, err)
-    return _finish(run)
+    with stage("write", run.stage):
+        return _finish(run)
 
 
 def curriculum(cfg) -> BlurCurriculum:
@@ -158,9 +180,17 @@ def execute_seeds(cfg) -> list[dict]:
     if cfg.train.last_seed is not None:
         stop = min(stop, int(cfg.train.last_seed) + 1)
     seeds = range(int(cfg.seed), max(stop, int(cfg.seed) + 1))
-    runs = [_begin(with_seed(cfg, seed)) for seed in seeds]
+    with stage("start"):
+        runs = [_begin(with_seed(cfg, seed)) for seed in seeds]
     todo = [r for r in runs if not isinstance(r, dict)]
     if todo:
+        return _execute_group(runs, todo, cfg)
+    return runs
+
+
+def _execute_group(runs: list, todo: list[_Run], cfg) -> list[dict]:
+    """The unfinished seeds of a parallel group: trained together, then each finished."""
+    with stage("train", todo[0].stage):
         seeds = _seeds(todo)
         # beside the seeds' run folders, not in a stage: a stage holds one run's files
         ckpt = todo[0].final.with_name(f"seeds={seeds[0]}-{seeds[-1]}.group_checkpoint.pt")
@@ -173,16 +203,21 @@ def execute_seeds(cfg) -> list[dict]:
             [r.model for r in todo], datasets, [r.generator for r in todo],
             device=todo[0].device, resume=resume, **training_options(cfg),
             save_state=lambda state: save_checkpoint(ckpt, {**state, "seeds": seeds}))
-        for run, result in zip(todo, results):
-            try:
-                if isinstance(result, TrainingDiverged):
-                    raise result
+    for run, result in zip(todo, results):
+        try:
+            if isinstance(result, TrainingDiverged):
+                raise result
+            with stage("evaluate", run.stage):
                 _evaluate(run, result)
+            with stage("plan", run.stage):
                 _plan_run(run)
-            except TrainingDiverged as err:
-                _diverged(run, err)
-        finished = {id(r): _finish(r) for r in todo}
-        ckpt.unlink(missing_ok=True)     # every seed of the group is written
+        except TrainingDiverged as err:
+            _diverged(run, err)
+    finished = {}
+    for run in todo:
+        with stage("write", run.stage):
+            finished[id(run)] = _finish(run)
+    ckpt.unlink(missing_ok=True)     # every seed of the group is written
     return [r if isinstance(r, dict) else finished[id(r)] for r in runs]
 
 
@@ -304,15 +339,29 @@ def _diverged(run: _Run, err: TrainingDiverged) -> None:
 def _finish(run: _Run) -> dict:
     """Recording, log and metrics into the stage, then the stage renamed to the run's path."""
     if run.cfg.record:
-        run.metrics["files"] = record_run(run.stage, cfg=run.cfg, domain=run.domain, model=run.model,
-                                          test_set=run.test_set, episode=run.episode,
-                                          trace=run.trace, history=run.history)
+        _record(run)
     atomic_write_text(run.stage / "train_log.csv", history_csv(run.history))
     atomic_write_json(run.stage / "metrics.json", run.metrics)
     if run.final.exists():
         shutil.rmtree(run.final)
     os.replace(run.stage, run.final)
     return run.metrics
+
+
+def _record(run: _Run) -> None:
+    """The optional files (recording.rrd, latent_map.png): a failure to write them never loses
+    the run. Its metrics and checkpoint are still written with status ok; `artifacts_failed`
+    names each file and why, and a one-line warning says how to make them again."""
+    try:
+        run.metrics["files"] = record_run(run.stage, cfg=run.cfg, domain=run.domain,
+                                          model=run.model, test_set=run.test_set,
+                                          episode=run.episode, trace=run.trace, history=run.history)
+    except ArtifactsFailed as err:
+        run.metrics["files"] = err.written
+        run.metrics["artifacts_failed"] = err.failed
+        log.warning("rce-bench: warning: %s not written (%s); the run's metrics and checkpoint are "
+                    "kept; make them with `rce-bench record %s`", " and ".join(err.failed),
+                    "; ".join(err.failed.values()), run.final)
 
 
 class CheckpointError(ValueError):

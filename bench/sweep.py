@@ -230,6 +230,27 @@ def per_run_seconds(cfg, runs: list[RunKey]) -> tuple[dict[str, float], dict[str
     return seconds, counts
 
 
+def run_plan_line(cfg) -> str:
+    """What `rce-bench run` is about to do and about how long it takes here, before any work:
+    the same per-run figures as a sweep's estimate (measured runs of this profile, else rough)."""
+    from bench.config import derived_sizes
+
+    key = RunKey(str(cfg.env.name), str(cfg.model.name), float(cfg.noise), int(cfg.seed))
+    seconds = per_run_seconds(cfg, [key])[0][key.model]
+    sizes = derived_sizes(cfg)
+    threads = int(cfg.threads) or os.cpu_count() or 1
+    learned = key.model not in REFERENCE_MODELS
+    work = (f"{sizes.n_train} samples, {cfg.profile.epochs} epochs, then {sizes.T} planning steps"
+            if learned else f"{sizes.T} planning steps on the true system")
+    line = (f"{key.env} {key.model} noise={noise_label(key.noise)} seed={key.seed} profile="
+            f"{cfg.profile.name}: {work}, about {format_duration(seconds)} on {cfg.device} "
+            f"({plural(threads, 'thread')})")
+    if seconds > 600 and cfg.profile.name != "smoke":
+        line += "; profile=smoke for a check" + ("" if cfg.device != "cpu" else
+                                                  ", device=cuda on a GPU")
+    return line
+
+
 def rough_seconds(cfg, model: str) -> float:
     profile = cfg.profile.name if cfg.profile.name in LEARNED_SECONDS else "quick"
     if model in REFERENCE_MODELS:

@@ -72,6 +72,71 @@ def gaussian_blur(images: torch.Tensor, sigma: float) -> torch.Tensor:
     return flat.reshape(shape).clamp_(0.0, 1.0)
 
 
+def format_seconds(seconds: float) -> str:
+    """2h05m, 4m12s, 37s: a duration as a progress line shows it."""
+    seconds = max(0.0, float(seconds))
+    if seconds >= 3600:
+        return f"{int(seconds // 3600)}h{int(seconds % 3600 // 60):02d}m"
+    if seconds >= 60:
+        return f"{int(seconds // 60)}m{int(seconds % 60):02d}s"
+    return f"{seconds:.0f}s"
+
+
+class TrainProgress:
+    """A training loop's progress, counted in batches, so that an ETA exists from the first
+    batches and not only after the first epoch (a cart-pole epoch takes minutes on 2 CPUs).
+
+    On a terminal (and with progress on) a tqdm bar; without one, a log line at most every
+    `interval` seconds: epoch, batch, running loss, elapsed, ETA. The running loss is read from
+    the device only when a line is written.
+    """
+
+    interval = 60.0          # seconds between log lines without a terminal
+
+    def __init__(self, desc: str, epochs: int, batches_per_epoch: int, first_epoch: int = 0,
+                 progress: bool = True):
+        self.desc, self.epochs, self.per_epoch = desc, epochs, max(1, batches_per_epoch)
+        self.total = epochs * self.per_epoch
+        self.done = self.done_at_start = first_epoch * self.per_epoch
+        self.bar = tqdm(total=self.total, initial=self.done, desc=desc, unit="batch",
+                        disable=None if progress else True, leave=False)
+        self.start = self.last_line = time.perf_counter()
+
+    def eta(self, now: float) -> float | None:
+        done = self.done - self.done_at_start
+        if done <= 0:
+            return None
+        return (self.total - self.done) * (now - self.start) / done
+
+    def batch(self, epoch: int, running_loss: Callable[[], float]) -> None:
+        """One batch of `epoch` done; running_loss() gives the epoch's mean loss so far."""
+        self.done += 1
+        if not self.bar.disable:
+            self.bar.update(1)
+            return
+        now = time.perf_counter()
+        if now - self.last_line >= self.interval:
+            self.last_line = now
+            self.line(epoch, running_loss(), now)
+
+    def line(self, epoch: int, loss: float, now: float | None = None) -> None:
+        now = time.perf_counter() if now is None else now
+        eta = self.eta(now)
+        batch = self.done - epoch * self.per_epoch
+        log.info("%s: epoch %d/%d batch %d/%d loss %.3f elapsed %s ETA %s", self.desc,
+                 epoch + 1, self.epochs, batch, self.per_epoch, loss,
+                 format_seconds(now - self.start), "?" if eta is None else format_seconds(eta))
+
+    def epoch_end(self, epoch: int, loss: float) -> None:
+        if not self.bar.disable:
+            self.bar.set_postfix(epoch=f"{epoch + 1}/{self.epochs}", loss=f"{loss:.2f}")
+        elif epoch + 1 == self.epochs:
+            self.line(epoch, loss)
+
+    def close(self) -> None:
+        self.bar.close()
+
+
 @dataclass
 class TrainResult:
     history: list[dict[str, float]] = field(default_factory=list)  # one row per epoch
@@ -107,9 +172,8 @@ def train(model: LatentModel, data: Dataset, *, epochs: int, batch_size: int, lr
         log.info("resuming training at epoch %d/%d", first_epoch, epochs)
     start = time.perf_counter() - elapsed_before
     model.train()
-    bar = tqdm(range(first_epoch, epochs), desc="train", unit="epoch", initial=first_epoch,
-               total=epochs, disable=None if progress else True, leave=False)
-    for epoch in bar:
+    meter = TrainProgress("train", epochs, math.ceil(n / batch_size), first_epoch, progress)
+    for epoch in range(first_epoch, epochs):
         model.begin_epoch(epoch, epochs)
         order = torch.randperm(n, generator=generator)
         sums: dict[str, torch.Tensor] = {}
@@ -120,17 +184,17 @@ def train(model: LatentModel, data: Dataset, *, epochs: int, batch_size: int, lr
             for k, v in {"loss": loss, **terms}.items():
                 sums[k] = sums.get(k, 0.0) + v.detach()
             n_batches += 1
+            meter.batch(epoch, lambda: float(sums["loss"]) / n_batches)
         row = {k: float(v) / n_batches for k, v in sums.items()}  # one host sync per epoch
         if not all(math.isfinite(v) for v in row.values()):
             raise TrainingDiverged(epoch, result.history[-1] if result.history else None,
                                    result.history)
         row = {"epoch": epoch, **row, "seconds": time.perf_counter() - start}
         result.history.append(row)
-        bar.set_postfix(loss=f"{row['loss']:.2f}")
-        if bar.disable and (epoch + 1) % max(1, epochs // 10) == 0:
-            log.info("epoch %d/%d loss %.3f", epoch + 1, epochs, row["loss"])
+        meter.epoch_end(epoch, row["loss"])
         if save_state is not None and checkpoint_every > 0 and (epoch + 1) % checkpoint_every == 0:
             save_state(training_state(model, opt, generator, result.history, epoch + 1, row["seconds"]))
+    meter.close()
     result.seconds = time.perf_counter() - start
     result.final_state = training_state(model, opt, generator, result.history, epochs, result.seconds)
     model.eval()
