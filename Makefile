@@ -28,7 +28,7 @@ help:
 # pip-compile from pyproject.toml's ranges; `make upgrade` moves it). torch first: the CPU
 # build 2.13.0, which these machines serve from local disk (any other torch pulls a CUDA build).
 LOCK := requirements.lock
-PIP_COMPILE = $(PY) -m piptools compile --quiet --extra dev --strip-extras --no-emit-index-url \
+PIP_COMPILE = $(PY) -m piptools compile --quiet --allow-unsafe --extra dev --strip-extras --no-emit-index-url \
 	--no-emit-find-links --constraint constraints.in pyproject.toml
 install: egl
 	@$(PY) -c "import torch" 2>/dev/null || $(PIP) install torch==2.13.0
