@@ -10,6 +10,8 @@
     rce-bench record RUN_DIR               regenerate a run's recording.rrd and latent_map.png
     rce-bench view RUN_DIR                 open a run's recording in the rerun viewer
     rce-bench figure3 ENV                  results/figures/figure3_ENV.png from the runs there are
+    rce-bench calibrate experiment=table1  the domain's goal_kappa from the oracle and random policy
+                                           on seeds 0-19 at the table's noise levels
     rce-bench list                         the models, envs, profiles and experiments there are
     rce-bench perf [parts=...] [env=...]   the benchmark (make bench): throughput vs the matmul
                                            peak, planning, data generation, end-to-end runs
@@ -230,20 +232,33 @@ def _check_grid(plan) -> None:
 
 
 def cmd_table(args: list[str]) -> int:
-    """Rebuild tables from the runs there are: results/tables/<name>.{md,csv,tex}, runs.csv."""
+    """Rebuild tables from the runs there are: results/tables/<name>.{md,csv,tex}, runs.csv.
+
+    rce-bench table NAME ... [--ci] [profile=...] [results_dir=...]; --ci puts each cell's 95%
+    interval (bootstrap of a mean, Clopper-Pearson of a rate) in the md too (csv and tex always
+    have them). Runs of one table made under different rule sets are an error that names them.
+    """
     from bench import tables
 
-    names = [a for a in args if "=" not in a]
-    overrides = [a for a in args if "=" in a]
+    options = [a for a in args if a.startswith("--")]
+    names = [a for a in args if "=" not in a and a not in options]
+    overrides = [a for a in args if "=" in a and a not in options]
     valid = group_options("experiment")
+    for option in options:
+        if option != "--ci":
+            raise UsageError(f"unknown option {option!r} of rce-bench table; valid: --ci")
     if not names:
-        raise UsageError(f"which table? rce-bench table NAME [profile=...]; valid: {', '.join(valid)}")
+        raise UsageError(f"which table? rce-bench table NAME [--ci] [profile=...]; valid: "
+                         f"{', '.join(valid)}")
     for name in names:
         if name not in valid:
             raise UsageError(f"unknown table {name!r}; valid: {', '.join(valid)}")
     for name in names:
         spec, results_dir = _table_spec(name, overrides)
-        result = tables.build(spec, results_dir)
+        try:
+            result = tables.build(spec, results_dir, ci="--ci" in options)
+        except ValueError as err:
+            raise UsageError(str(err)) from None
         print(result.markdown)
         print(result.summary_line(), flush=True)
     return 0
@@ -264,6 +279,35 @@ def _table_spec(name: str, overrides: list[str]):
         if found and next(iter(found)) != cfg.profile.name:
             cfg = compose([*base, f"profile={next(iter(found))}"])
     return tables.TableSpec.from_config(cfg), cfg.results_dir
+
+
+def cmd_calibrate(args: list[str]) -> int:
+    """`rce-bench calibrate experiment=NAME [seeds=20] [KEY=VALUE ...]`: the domain's goal_kappa
+    from the oracle and random policy (bench/calibrate.py)."""
+    from bench import calibrate
+    from bench.config import ConfigError, validate
+
+    seeds = [a for a in args if a.startswith("seeds=")]
+    overrides = [a for a in args if not a.startswith("seeds=")]
+    if not any(override_key(o) == "experiment" for o in overrides):
+        raise UsageError("calibrate needs an experiment (its env and noise levels): rce-bench "
+                         f"calibrate experiment=NAME; valid: {', '.join(group_options('experiment'))}")
+    try:
+        n = int(seeds[-1].partition("=")[2]) if seeds else 20
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise UsageError(f"invalid value for seeds: {seeds[-1].partition('=')[2]!r}; valid: an "
+                         f"integer >= 1")
+    cfg = compose(overrides)
+    try:
+        validate(cfg)
+        result = calibrate.calibrate(cfg, n)
+    except (ConfigError, ValueError) as err:
+        raise UsageError(str(err)) from None
+    print(calibrate.markdown(result))
+    print(f"wrote {calibrate.write(result, cfg.results_dir)}", flush=True)
+    return 0
 
 
 def cmd_list(args: list[str]) -> int:
@@ -312,7 +356,7 @@ def cmd_perf(args: list[str]) -> int:
 
 
 COMMANDS = {"run": cmd_run, "perf": cmd_perf, "sweep": cmd_sweep, "table": cmd_table, "record": cmd_record,
-            "view": cmd_view, "figure3": cmd_figure, "list": cmd_list}
+            "view": cmd_view, "figure3": cmd_figure, "calibrate": cmd_calibrate, "list": cmd_list}
 
 
 def setup_logging() -> None:

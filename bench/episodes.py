@@ -15,9 +15,22 @@ class EpisodeResult:
     actions: np.ndarray    # [T, B, du] actions applied
     goal: np.ndarray       # [B, ds]
     plan_loss: np.ndarray  # [B]
-    success: np.ndarray    # [B] bool: reached the goal region and stayed in it to T
-    reached: np.ndarray    # [B] bool: inside the goal region at some step 1..T
-    final_error: np.ndarray  # [B] domain.goal_error at T (<= 1: inside the region)
+    success: np.ndarray    # [B] bool: reached the goal region r(noise) by T and inside it at T
+    reached: np.ndarray    # [B] bool: inside the goal region r(noise) at some step 1..T
+    final_error: np.ndarray  # [B] domain.goal_error at T (<= 1: inside the region r(noise))
+    success_strict: np.ndarray  # [B] bool: the success rule with the noise-free region r_0
+    time_in_goal: np.ndarray    # [B] fraction of the steps 1..T inside r_0 (PCC's, PC3's metric)
+
+
+def score(domain: Domain, states: np.ndarray, goal: np.ndarray) -> dict[str, np.ndarray]:
+    """The goal metrics of true-state trajectories states [T+1, B, ds] (steps 1..T judged),
+    each from the domain's one goal region definition (Domain.goal_error)."""
+    inside = np.stack([domain.in_goal(x, goal) for x in states[1:]])               # [T, B]
+    strict = np.stack([domain.in_goal(x, goal, strict=True) for x in states[1:]])  # [T, B]
+    return {"success": success_from_trajectory(inside), "reached": inside.any(axis=0),
+            "final_error": domain.goal_error(states[-1], goal),
+            "success_strict": success_from_trajectory(strict),
+            "time_in_goal": strict.mean(axis=0)}
 
 
 def planning_loss(domain: Domain, states: np.ndarray, actions: np.ndarray, goal: np.ndarray) -> np.ndarray:
@@ -46,7 +59,5 @@ def run_episodes(domain: Domain, policy: Policy, start: np.ndarray, goal: np.nda
         if progress is not None:
             progress.update(1)
     states_a, actions_a = np.stack(states), np.stack(actions)
-    inside = np.stack([domain.in_goal(x, goal) for x in states_a[1:]])   # [T, B]
     return EpisodeResult(states_a, actions_a, goal, planning_loss(domain, states_a, actions_a, goal),
-                         success_from_trajectory(inside), inside.any(axis=0),
-                         domain.goal_error(states_a[-1], goal))
+                         **score(domain, states_a, goal))

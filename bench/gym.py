@@ -36,11 +36,22 @@ ENV_IDS = {name: f"rce_bench/{name.capitalize()}-v0" for name in DOMAINS.names()
 
 def env_config(name: str) -> dict:
     """The physics params and horizon T of conf/env/<name>.yaml (the benchmark's settings)."""
+    cfg = _env_yaml(name)
+    return {"physics": OmegaConf.to_container(cfg.physics), "T": int(cfg.T)}
+
+
+def _env_yaml(name: str):
+    """conf/env/<name>.yaml over the env configs its defaults list names (planar_blocking:
+    planar), as Hydra composes them."""
     path = CONF_ENV_DIR / f"{name}.yaml"
     if not path.exists():
         raise FileNotFoundError(f"no env config {path} for domain {name!r}")
     cfg = OmegaConf.load(path)
-    return {"physics": OmegaConf.to_container(cfg.physics), "T": int(cfg.T)}
+    base = OmegaConf.create()
+    for entry in cfg.pop("defaults", []):
+        if entry != "_self_":
+            base = OmegaConf.merge(base, _env_yaml(str(entry)))
+    return OmegaConf.merge(base, cfg)
 
 
 class DomainEnv(gymnasium.Env):

@@ -39,7 +39,7 @@ from bench.train import BlurCurriculum, TrainingDiverged, history_csv, train
 log = logging.getLogger(__name__)
 
 METRIC_KEYS = ("recon_loss", "pred_loss", "plan_loss", "success", "reached", "final_goal_error",
-               "latent_r2")
+               "success_strict", "time_in_goal", "success_clean", "plan_loss_clean", "latent_r2")
 
 
 def run_dir(cfg) -> Path:
@@ -270,7 +270,7 @@ def _begin(cfg) -> _Run | dict:
     entry = MODELS.get(cfg.model.name)
     metrics: dict = {"model": cfg.model.name, "env": cfg.env.name, "noise": float(cfg.noise),
                      "seed": int(cfg.seed), "profile": cfg.profile.name, "status": "ok",
-                     "reason": None, **{k: None for k in METRIC_KEYS},
+                     "reason": None, "rules": domain.rules(), **{k: None for k in METRIC_KEYS},
                      "train_seconds": 0.0, "plan_seconds": 0.0, "data_seconds": 0.0,
                      "versions": versions(), "sizes": sizes.__dict__,
                      "parallel_seeds": int(cfg.train.parallel_seeds) if entry.learned else 1}
@@ -426,15 +426,28 @@ def plan_episode(cfg, domain, entry, model, generator, device, progress=None):
 
 
 def _plan(cfg, domain, entry, model, sizes, generator, device):
+    """The planning episodes on the run's (noisy) system, and again on the noise-free one
+    (success_clean, plan_loss_clean: SPEC section 4), from the same start, goal and planner
+    state; at noise 0 the two are the same episodes."""
     t0 = time.perf_counter()
-    with tqdm(total=sizes.T, desc="plan", unit="step", disable=None if cfg.progress else True,
-              leave=False) as bar:
+    clean_generator = torch.Generator()
+    clean_generator.set_state(generator.get_state())
+    noisy = domain.noise > 0
+    with tqdm(total=sizes.T * (2 if noisy else 1), desc="plan", unit="step",
+              disable=None if cfg.progress else True, leave=False) as bar:
         ep, trace = plan_episode(cfg, domain, entry, model, generator, device, progress=bar)
-    metrics = {"plan_loss": float(ep.plan_loss.mean()), "success": float(ep.success.mean()),
-               "reached": float(ep.reached.mean()), "final_goal_error": float(ep.final_error.mean()),
-               "plan_seconds": time.perf_counter() - t0,
-               "episodes": {"plan_loss": ep.plan_loss.tolist(), "success": ep.success.tolist(),
-                            "reached": ep.reached.tolist(), "final_goal_error": ep.final_error.tolist(),
-                            "start": ep.states[0].tolist(), "goal": ep.goal.tolist(),
-                            "final_state": ep.states[-1].tolist()}}
+        clean = ep
+        if noisy:
+            clean_domain = build_domain(cfg.env.name, dict(domain.params), 0.0)
+            clean, _ = plan_episode(cfg, clean_domain, entry, model, clean_generator, device,
+                                    progress=bar)
+    per_episode = {"plan_loss": ep.plan_loss, "success": ep.success, "reached": ep.reached,
+                   "final_goal_error": ep.final_error, "success_strict": ep.success_strict,
+                   "time_in_goal": ep.time_in_goal, "success_clean": clean.success,
+                   "plan_loss_clean": clean.plan_loss}
+    metrics = {key: float(np.mean(values)) for key, values in per_episode.items()}
+    metrics["plan_seconds"] = time.perf_counter() - t0
+    metrics["episodes"] = {**{key: np.asarray(v).tolist() for key, v in per_episode.items()},
+                           "start": ep.states[0].tolist(), "goal": ep.goal.tolist(),
+                           "final_state": ep.states[-1].tolist()}
     return metrics, ep, trace

@@ -8,7 +8,8 @@ import pytest
 from dm_env import test_utils
 
 from bench.domains.base import DOMAINS, build_domain
-from bench.domains.planar import OBSTACLE_CENTRES, Planar
+from bench.data import cache_key
+from bench.domains.planar import OBSTACLE_CENTRES, Planar, PlanarBlocking
 
 SIZE = 40
 ROWS, COLS = np.meshgrid(np.arange(SIZE) + 0.5, np.arange(SIZE) + 0.5, indexing="ij")  # centres
@@ -17,6 +18,22 @@ ROWS, COLS = np.meshgrid(np.arange(SIZE) + 0.5, np.arange(SIZE) + 0.5, indexing=
 @pytest.fixture(scope="module")
 def planar() -> Planar:
     return Planar({}, 0.0)
+
+
+@pytest.fixture(scope="module")
+def blocking() -> PlanarBlocking:
+    """The collision rule before 2026-12-16 (env=planar_blocking): the drawn square vs the discs."""
+    return PlanarBlocking({}, 0.0)
+
+
+def centre_box_valid(s: np.ndarray, half=1.5) -> np.ndarray:
+    """PCC-pytorch's is_valid_state: the box [s - half, s + half] inside [0, 40]^2 (bounds
+    inclusive) and no obstacle centre inside it (inclusive)."""
+    inside = np.all((s >= half) & (s <= SIZE - half), axis=1)
+    clear = np.ones(len(s), dtype=bool)
+    for c in OBSTACLE_CENTRES:
+        clear &= ~np.all(np.abs(s - np.asarray(c)) <= half, axis=1)
+    return inside & clear
 
 
 def closed_form_valid(s: np.ndarray, radius=2.5, half=1.0) -> np.ndarray:
@@ -73,17 +90,62 @@ def test_unknown_param_is_an_error():
 
 
 # --- geometry -----------------------------------------------------------------------------------
-def test_mujoco_validity_matches_closed_form(planar):
+def test_centre_box_validity_is_pccs_rule_with_inclusive_bounds(planar):
+    s = np.random.default_rng(0).uniform(-3.0, 43.0, size=(20000, 2))  # [n, 2]
+    np.testing.assert_array_equal(planar.valid(s), centre_box_valid(s))
+    edge = np.array([
+        [1.5, 20.0],     # the box touches the top of the arena: valid
+        [1.49, 20.0],    # pokes out: invalid
+        [38.5, 38.5],    # the bottom-right corner: valid
+        [19.0, 5.5],     # obstacle (20.5, 5.5) on the box's lower edge: invalid
+        [18.99, 5.5],    # just clear of it
+        [20.5, 9.5],     # between two obstacles, 4 px from each centre: valid (a drawn disc overlaps)
+    ])
+    assert planar.valid(edge).tolist() == [True, False, True, False, True, True]
+
+
+def test_centre_box_moves_are_checked_then_noised_and_clipped():
+    clean = Planar({}, 0.0)
+    s = np.array([[20.5, 8.6], [20.5, 9.5], [2.0, 20.0], [20.5, 20.5]])
+    u = np.array([[0.0, -3.0], [0.0, 0.0], [-3.0, 0.0], [10.0, -7.0]])
+    # (20.5, 5.6) holds the obstacle centre (20.5, 5.5): rejected; row -1 leaves the arena:
+    # rejected (not clipped); the last is clipped to (3, -3)
+    expected = np.array([s[0], s[1], s[2], [23.5, 17.5]])
+    np.testing.assert_array_equal(clean.step(s, u, rng=None), expected)
+    np.testing.assert_array_equal(clean.step(s, u, np.random.default_rng(0)), expected)
+    noisy = Planar({}, 1.0)
+    n = 400
+    start = np.tile([20.5, 8.6], (n, 1))                # every move left is rejected ...
+    draws = np.random.default_rng(1).standard_normal(size=(n, 2))
+    moved = noisy.step(start, np.tile([0.0, -3.0], (n, 1)), np.random.default_rng(1))
+    np.testing.assert_allclose(moved, start + draws)   # ... and the noise is added after the check
+    corner = noisy.step(np.tile([2.0, 2.0], (n, 1)), np.zeros((n, 2)), np.random.default_rng(2))
+    assert corner.min() == 1.5 and (corner == 1.5).any()   # clipped to the arena, not rejected
+    assert not noisy.valid(moved).all()    # not re-checked: noise may land inside an obstacle's box
+
+
+def test_the_rule_is_part_of_the_runs_identity_and_of_the_cache_key(planar, blocking):
+    assert planar.rules()["collision"] == "centre_box" and blocking.rules()["collision"] == "disc"
+    assert planar.rules() != blocking.rules()
+    assert cache_key(planar, 10, 0, "train") != cache_key(blocking, 10, 0, "train")
+    assert build_domain("planar_blocking", {}, 0.0).name == "planar_blocking"
+    with pytest.raises(ValueError, match="collision must be one of centre_box, disc"):
+        Planar({"collision": "overlap"}, 0.0)
+    with pytest.raises(ValueError, match="collision_half"):
+        Planar({"collision_half": -1.0}, 0.0)
+
+
+def test_mujoco_validity_matches_closed_form(blocking):
     """MuJoCo's verdict equals the square-vs-disc / square-in-arena test away from the boundary."""
     s = np.random.default_rng(0).uniform(-3.0, 43.0, size=(20000, 2))  # [n, 2]
     s = s[boundary_distance(s) > 1e-3]
-    np.testing.assert_array_equal(planar.valid(s), closed_form_valid(s))
+    np.testing.assert_array_equal(blocking.valid(s), closed_form_valid(s))
     # far outside the walls is invalid too (nothing there to collide with)
-    assert not planar.valid(np.array([[-30.0, 20.0], [20.0, 100.0]])).any()
+    assert not blocking.valid(np.array([[-30.0, 20.0], [20.0, 100.0]])).any()
 
 
 def test_obstacle_radius_and_agent_size_params_change_the_geometry():
-    d = Planar({"obstacle_radius": 4.0, "agent_size": 3.0}, 0.0)
+    d = PlanarBlocking({"obstacle_radius": 4.0, "agent_size": 3.0}, 0.0)
     s = np.random.default_rng(1).uniform(0.0, 40.0, size=(5000, 2))
     s = s[boundary_distance(s, radius=4.0, half=1.5) > 1e-3]
     np.testing.assert_array_equal(d.valid(s), closed_form_valid(s, radius=4.0, half=1.5))
@@ -93,7 +155,7 @@ def test_obstacle_radius_and_agent_size_params_change_the_geometry():
 def test_obstacle_collision_radius_blocks_with_its_own_radius_and_draws_the_same_discs(core, planar):
     """obstacle_collision_radius: the discs are drawn at obstacle_radius as before, but block
     the agent only within `core` px (0: not at all); the walls still block."""
-    d = Planar({"obstacle_collision_radius": core}, 0.0)
+    d = PlanarBlocking({"obstacle_collision_radius": core}, 0.0)
     s = np.random.default_rng(2).uniform(0.0, 40.0, size=(5000, 2))
     if core > 0:
         s = s[boundary_distance(s, radius=core) > 1e-3]
@@ -108,7 +170,8 @@ def test_obstacle_collision_radius_blocks_with_its_own_radius_and_draws_the_same
     np.testing.assert_allclose(moved, [[20.5, 13.6]] if core == 0 else probe[:1])
 
 
-def test_moves_into_obstacle_and_wall_are_rejected_free_moves_exact(planar):
+def test_moves_into_obstacle_and_wall_are_rejected_free_moves_exact(blocking):
+    planar = blocking
     s = np.array([
         [20.5, 16.6],   # u=(0,-3) -> (20.5, 13.6): inside the obstacle at (20.5, 13.5)
         [2.0, 20.0],    # u=(-3,0) -> row -1: through the top wall
@@ -138,7 +201,7 @@ def test_noise_std_in_free_space():
 
 def test_noisy_moves_are_accepted_or_rejected_whole():
     """s' = s + u + n when that is valid, else s' = s exactly (a rejected move keeps no noise)."""
-    d = Planar({}, 1.0)
+    d = PlanarBlocking({}, 1.0)
     n = 400
     s = np.tile([20.5, 16.6], (n, 1))  # pushing left into the obstacle at (20.5, 13.5)
     u = np.tile([0.0, -3.0], (n, 1))
@@ -150,7 +213,10 @@ def test_noisy_moves_are_accepted_or_rejected_whole():
     np.testing.assert_array_equal(s_next[~ok], s[~ok])
 
 
-def test_sample_states_uniform_over_free_space(planar):
+@pytest.mark.parametrize("rule", ["centre_box", "disc"])
+def test_sample_states_uniform_over_free_space(rule):
+    planar = Planar({"collision": rule}, 0.0)
+    valid = centre_box_valid if rule == "centre_box" else closed_form_valid
     s = planar.sample_states(np.random.default_rng(0), 20000)  # [n, 2]
     assert s.shape == (20000, 2) and s.dtype == np.float64
     assert planar.valid(s).all()
@@ -158,14 +224,16 @@ def test_sample_states_uniform_over_free_space(planar):
     free_block = [(32.0, 36.0), (28.0, 32.0)], [(4.0, 8.0), (28.0, 32.0)]
     counts = [np.sum((s[:, 0] >= r0) & (s[:, 0] < r1) & (s[:, 1] >= c0) & (s[:, 1] < c1))
               for (r0, r1), (c0, c1) in free_block]
-    free_area = closed_form_valid(np.random.default_rng(1).uniform(0, 40, (200000, 2))).mean()
+    free_area = valid(np.random.default_rng(1).uniform(0, 40, (200000, 2))).mean()
     expected = 20000 * 16 / (1600 * free_area)
     np.testing.assert_allclose(counts, expected, rtol=0.15)
 
 
 # --- rendering -----------------------------------------------------------------------------------
-def test_rendered_agent_centroid_matches_state(planar):
-    """Camera orientation: image row = s[0], image col = s[1], pixel (i, j) = [i, i+1) x [j, j+1)."""
+def test_rendered_agent_centroid_matches_state(blocking):
+    """Camera orientation: image row = s[0], image col = s[1], pixel (i, j) = [i, i+1) x [j, j+1).
+    (States of the disc rule: the drawn agent never overlaps a drawn disc, so the layers add.)"""
+    planar = blocking
     s = planar.sample_states(np.random.default_rng(5), 200)  # [n, 2]
     full = planar.render(s)                                   # [n, 40, 40]
     agent = planar.render(s, show_obstacles=False)

@@ -11,10 +11,49 @@ from bench.policies import OracleMPCPolicy, RandomPolicy
 PLAN = OmegaConf.create({"latent_q": 1.0, "latent_r": 0.01, "final_weight": 1.0, "jacobian": "model"})
 
 
-def test_success_needs_reaching_and_staying():
-    episodes = [[0, 0, 0, 1], [0, 1, 1, 1], [1, 0, 1, 1], [0, 0, 0, 0], [1, 1, 0, 1]]
-    got = success_from_trajectory(np.array(episodes, bool).T)       # [T, B]
-    assert got.tolist() == [True, True, False, False, False]
+def test_success_is_reached_by_T_and_inside_at_T():
+    T = 40
+    late = [0] * 38 + [1, 1]                    # arrives at step 39 and stays
+    passes = [0] * 10 + [1] * 5 + [0] * 25      # a pass through the region, ends outside
+    returns = [1] * 5 + [0] * 30 + [1] * 5      # leaves and comes back by T
+    last_only = [0] * 39 + [1]                  # arrives exactly at T
+    never = [0] * T
+    left_at_end = [1] * 39 + [0]                # inside all along, outside at T
+    got = success_from_trajectory(np.array([late, passes, returns, last_only, never, left_at_end],
+                                           bool).T)                       # [T, B]
+    assert got.tolist() == [True, False, True, True, False, False]
+
+
+def test_the_goal_region_widens_with_the_noise_and_the_strict_rule_does_not():
+    goal = np.array([[20.0, 20.0]])
+    state = goal + [[0.0, 3.5]]                 # 3.5 px away: outside r_0 = 2 px
+    widened = build_domain("planar", {"goal_kappa": 1.5}, 1.0)   # r = 2 + 1.5 * 1 = 3.5 px
+    assert widened.in_goal(state, goal).tolist() == [True]
+    assert widened.in_goal(state, goal, strict=True).tolist() == [False]
+    np.testing.assert_allclose(widened.goal_error(state, goal), [1.0])
+    np.testing.assert_allclose(widened.goal_error(state, goal, strict=True), [1.75])
+    # at noise 0 the rule is the strict rule, whatever kappa
+    clean = build_domain("planar", {"goal_kappa": 4.0}, 0.0)
+    np.testing.assert_allclose(clean.goal_error(state, goal), clean.goal_error(state, goal, strict=True))
+    # the other domains widen in the noise unit of their goal coordinates
+    pendulum = build_domain("pendulum", {"goal_kappa": 2.0}, 1.0)
+    theta = np.array([[np.pi / 6 + 0.03, 0.0]])   # band pi/6 + 2 * 1 * 0.02 rad
+    assert pendulum.in_goal(theta, theta * 0).tolist() == [True]
+    assert pendulum.in_goal(theta, theta * 0, strict=True).tolist() == [False]
+
+
+def test_episode_metrics_from_synthetic_trajectories():
+    from bench.episodes import score
+
+    d = build_domain("planar", {"goal_kappa": 1.0}, 1.0)          # r_0 = 2 px, r(1) = 3 px
+    goal = np.array([[30.0, 30.0]])
+    far, near, wide = [[10.0, 10.0]], [[30.0, 31.0]], [[30.0, 32.5]]   # 2.5 px: in r(1) only
+    states = np.array([far] + [far] * 36 + [near, near, wide])        # [T+1 = 40, 1, 2]
+    m = score(d, states, goal)
+    assert m["success"].tolist() == [True] and m["reached"].tolist() == [True]
+    assert m["success_strict"].tolist() == [False]          # reached r_0, outside it at T
+    np.testing.assert_allclose(m["time_in_goal"], [2 / 39])   # 2 of the 39 steps inside r_0
+    np.testing.assert_allclose(m["final_error"], [2.5 / 3.0])
 
 
 def test_planning_loss_is_eq9():

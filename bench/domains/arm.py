@@ -31,6 +31,7 @@ DEFAULT_PARAMS: dict[str, Any] = {
     "task_box": [[-2.0, 2.0]] * 3,       # start and goal configurations (at rest)
     "min_start_goal_distance": 0.3,      # m between start and goal end effectors
     "goal_radius": 0.08,                 # success: end effector within 8 cm of the goal's
+    "goal_kappa": 0.0,                # the goal region widens by kappa noise units per noise level
     "noise_unit": [0.005, 0.005, 0.005, 0.02, 0.02, 0.02],
     "cost_q": [1.0, 1.0, 1.0, 0.01, 0.01, 0.01],
     "cost_r": 0.1,
@@ -151,10 +152,13 @@ class Arm(MujocoDomain):
             raise RuntimeError("min_start_goal_distance is (almost) never met in task_box")
         return start[:n], goal[:n]
 
-    def goal_error(self, s: np.ndarray, goal: np.ndarray) -> np.ndarray:
-        """[n] ||effector(s) - effector(goal)|| / goal_radius."""
+    def region_error(self, s: np.ndarray, goal: np.ndarray, widen: float) -> np.ndarray:
+        """[n] ||effector(s) - effector(goal)|| / (goal_radius + widen * unit), the effector's
+        noise unit being the joint-angle unit times the reach (sum of the link lengths: the
+        effector's displacement when every joint moves by one unit the same way)."""
         dist = np.linalg.norm(self.effector(s) - self.effector(goal), axis=1)
-        return dist / float(self.params["goal_radius"])
+        reach = float(np.sum(self.params["link_lengths"]))
+        return dist / (float(self.params["goal_radius"]) + widen * self.noise_unit[0] * reach)
 
     def regression_features(self, s: np.ndarray) -> np.ndarray:
         """(cos q_i, sin q_i, q_dot_i): what an image shows of each joint, and the velocities."""

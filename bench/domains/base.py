@@ -32,6 +32,12 @@ class Domain(abc.ABC):
     def __init__(self, params: dict, noise: float):
         self.params = dict(params)
         self.noise = float(noise)
+        kappa = self.params.get("goal_kappa", 0.0)
+        if isinstance(kappa, bool) or not isinstance(kappa, (int, float)) or not (
+                np.isfinite(kappa) and kappa >= 0):
+            raise ValueError(f"{self.name} goal_kappa must be a finite float >= 0 (the goal "
+                             f"region's widening per unit of noise, SPEC section 4), got {kappa!r}")
+        self.kappa = float(kappa)
 
     # --- shapes and bounds -------------------------------------------------------------
     @property
@@ -79,14 +85,27 @@ class Domain(abc.ABC):
     def start_goal(self, rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray]:
         """n (start, goal) state pairs of the task."""
 
-    @abc.abstractmethod
-    def goal_error(self, s: np.ndarray, goal: np.ndarray) -> np.ndarray:
-        """[n] distance of each state from its goal, in units of the goal region's size: the
-        region is goal_error <= 1 (planar: the distance over the 2 px radius)."""
+    def goal_error(self, s: np.ndarray, goal: np.ndarray, strict: bool = False) -> np.ndarray:
+        """[n] distance of each state from its goal in units of the goal region's size: the
+        region is goal_error <= 1. The one definition of the goal region (SPEC section 4): it
+        widens with the noise, r(noise) = r_0 + kappa * noise * unit (r_0 the noise-free region,
+        unit the noise unit of the goal coordinates, kappa = params goal_kappa); strict: r_0 at
+        every noise, the paper's and PCC's region."""
+        return self.region_error(s, goal, 0.0 if strict else self.kappa * self.noise)
 
-    def in_goal(self, s: np.ndarray, goal: np.ndarray) -> np.ndarray:
+    @abc.abstractmethod
+    def region_error(self, s: np.ndarray, goal: np.ndarray, widen: float) -> np.ndarray:
+        """[n] distance from the goal in units of the region r_0 + widen * unit (widen >= 0
+        noise units; 0: the noise-free region)."""
+
+    def in_goal(self, s: np.ndarray, goal: np.ndarray, strict: bool = False) -> np.ndarray:
         """Boolean [n]: is each state inside its goal region (goal_error <= 1)."""
-        return self.goal_error(s, goal) <= 1.0
+        return self.goal_error(s, goal, strict) <= 1.0
+
+    def rules(self) -> dict:
+        """The rules a run's success is judged by, part of its identity (metrics.json "rules"):
+        tables refuse to mix runs made under different ones."""
+        return {"success": SUCCESS_RULE, "kappa": self.kappa}
 
     @property
     @abc.abstractmethod
@@ -121,14 +140,13 @@ def build_domain(name: str, params: dict, noise: float) -> Domain:
     return DOMAINS.get(name)(params, noise)
 
 
-def success_from_trajectory(in_goal: np.ndarray) -> np.ndarray:
-    """Success per episode from in_goal [T+1, n]: reached the goal and stayed to the end.
+SUCCESS_RULE = "reached-and-final"   # inside the region at some step <= T and at T (SPEC 4)
 
-    The episode succeeds when there is a step t* <= T from which every state up to T is inside
-    the goal region (the paper: "reaches the goal within T and remains near it").
-    """
-    # in the goal at the end, and no exit after the first entry
-    inside = in_goal.astype(bool)
-    entered = np.cumsum(inside, axis=0) > 0            # [T+1, n] reached at or before t
-    left_after_entry = (entered & ~inside).any(axis=0)  # [n]
-    return inside[-1] & ~left_after_entry
+
+def success_from_trajectory(in_goal: np.ndarray) -> np.ndarray:
+    """Success per episode from in_goal [T, n] (steps 1..T): the state reached the goal region
+    at some step and is inside it at the final step T (the paper: "reaches the goal within T,
+    and remains near the goal"). A pass through the region that ends outside it fails; leaving
+    and coming back by T succeeds."""
+    inside = np.asarray(in_goal, dtype=bool)
+    return inside.any(axis=0) & inside[-1]

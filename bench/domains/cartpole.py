@@ -24,6 +24,7 @@ DEFAULT_PARAMS: dict[str, Any] = {
     "start_box": [[-0.5, 0.5], [-0.2, 0.2], [-0.05, 0.05], [-0.05, 0.05]],
     "goal_angle": 0.3,                # success band |theta| <= 0.3 rad ...
     "goal_x": 1.0,                    # ... with the cart inside |x| <= 1 m
+    "goal_kappa": 0.0,                # the goal region widens by kappa noise units per noise level
     "noise_unit": [0.005, 0.005, 0.02, 0.03],
     "cost_q": [1.0, 10.0, 0.1, 0.1],  # Q = diag(cost_q) on (x, theta, x_dot, theta_dot)
     "cost_r": 0.1,                    # R = cost_r on ctrl
@@ -91,11 +92,13 @@ class Cartpole(MujocoDomain):
         rest); goal: upright, centred, at rest (0, 0, 0, 0)."""
         return self._box_uniform(rng, n, self.params["start_box"]), np.zeros((n, 4))
 
-    def goal_error(self, s: np.ndarray, goal: np.ndarray) -> np.ndarray:
-        """[n] max(|theta| / goal_angle, |x| / goal_x): inside when both are within their band."""
+    def region_error(self, s: np.ndarray, goal: np.ndarray, widen: float) -> np.ndarray:
+        """[n] max(|theta| / band_theta, |x| / band_x), each band its noise-free width (goal_angle,
+        goal_x) plus widen noise units of its coordinate: inside when both are in their band."""
         s = np.asarray(s).reshape(-1, 4)
-        return np.maximum(np.abs(s[:, 1]) / float(self.params["goal_angle"]),
-                          np.abs(s[:, 0]) / float(self.params["goal_x"]))
+        unit = self.noise_unit
+        return np.maximum(np.abs(s[:, 1]) / (float(self.params["goal_angle"]) + widen * unit[1]),
+                          np.abs(s[:, 0]) / (float(self.params["goal_x"]) + widen * unit[0]))
 
     def regression_features(self, s: np.ndarray) -> np.ndarray:
         """(x, cos theta, sin theta, x_dot, theta_dot)."""

@@ -23,6 +23,7 @@ DEFAULT_PARAMS: dict[str, Any] = {
     "state_box": [[-3.141592653589793, 3.141592653589793], [-8.0, 8.0]],  # theta, theta_dot
     "start_box": [[3.041592653589793, 3.241592653589793], [-0.5, 0.5]],   # near hanging down
     "goal_angle": 0.523598775598299,  # success: |theta| <= pi/6
+    "goal_kappa": 0.0,                # the goal region widens by kappa noise units per noise level
     "noise_unit": [0.02, 0.05],      # rad, rad/s
     "cost_q": [1.0, 0.1],            # Q = diag(cost_q) on (theta, theta_dot)
     "cost_r": 0.3,                   # R = cost_r on the torque
@@ -89,10 +90,11 @@ class Pendulum(MujocoDomain):
         start = self.wrap(self._box_uniform(rng, n, self.params["start_box"]))
         return start, np.zeros((n, 2))
 
-    def goal_error(self, s: np.ndarray, goal: np.ndarray) -> np.ndarray:
-        """[n] |theta| / goal_angle (the goal is upright; velocity is free)."""
+    def region_error(self, s: np.ndarray, goal: np.ndarray, widen: float) -> np.ndarray:
+        """[n] |theta| / (goal_angle + widen * noise_unit[theta]): the goal is upright, the
+        velocity free."""
         s = np.asarray(s).reshape(-1, 2)
-        return np.abs(s[:, 0]) / float(self.params["goal_angle"])
+        return np.abs(s[:, 0]) / (float(self.params["goal_angle"]) + widen * self.noise_unit[0])
 
     def regression_features(self, s: np.ndarray) -> np.ndarray:
         """(cos theta, sin theta, theta_dot): what an image shows, continuous across +-pi."""

@@ -1,10 +1,12 @@
 """The planar system (after E2C's): a point agent navigating a 40x40-pixel arena with six obstacles.
 
-State s = (row, col) of the agent centre in pixel units; the transition is
-    s' = s + clip(u) + n,   n ~ N(0, (noise * 1 px)^2 I),
-and a move whose result overlaps an obstacle or leaves the arena is rejected (s' = s).
-MuJoCo does both the geometry (collision test) and the rendering; the same MJCF and the same
-validity test serve the vectorised harness methods and the dm_env returned by `make_env`.
+State s = (row, col) of the agent centre in pixel units. The transition (SPEC section 2, the
+centre_box rule, as PCC-pytorch): a move s + clip(u) whose 3x3-px collision box holds an
+obstacle's centre or leaves the arena is rejected (the agent stays), then the process noise
+n ~ N(0, (noise * 1 px)^2 I) is added and the state clipped to the arena. `env=planar_blocking`
+keeps the rule before: the drawn agent may not overlap an obstacle disc, noise included.
+MuJoCo renders, and tests the disc rule; the same MJCF and the same validity test serve the
+vectorised harness methods and the dm_env returned by `make_env`.
 """
 from __future__ import annotations
 
@@ -33,11 +35,23 @@ DEFAULT_PARAMS: dict[str, Any] = {
     "action_limit": 3.0,                  # u in [-limit, limit]^2 px per step
     "start_box": [[2.0, 6.0], [2.0, 6.0]],     # [[row_lo, row_hi], [col_lo, col_hi]]
     "goal_box": [[34.0, 38.0], [34.0, 38.0]],
-    "goal_radius": 2.0,                   # px, Euclidean
+    "goal_radius": 2.0,                   # px, Euclidean (r_0, the noise-free goal region)
+    "goal_kappa": 0.0,                    # r(noise) = goal_radius + goal_kappa * noise px (SPEC 4)
+    "collision": "centre_box",            # centre_box (SPEC, PCC-pytorch) | disc (planar_blocking)
+    "collision_half": 1.5,                # centre_box: half side of the agent's collision box, px
     "cost_q": 0.01,                       # Q = cost_q I: cost 1 per (10 px)^2 of goal distance
     "cost_r": 0.01,                       # R = cost_r I
     "episode_steps": 40,                  # dm_env time limit, control steps
 }
+
+# How a state is tested (SPEC section 2, "Planar collision rule", decided 2026-12-16):
+# - centre_box (default): the collision box of half side collision_half (1.5 px: 3x3) around the
+#   agent must lie inside the arena and hold no obstacle's centre (PCC-pytorch's rule, bounds
+#   inclusive); a move to an invalid state is rejected, then the process noise is added and the
+#   state clipped to the arena (not re-checked);
+# - disc (env=planar_blocking, the rule before): the drawn agent square must not overlap an
+#   obstacle disc (obstacle_collision_radius) or leave the arena, noise included in the move.
+COLLISION_RULES = ("centre_box", "disc")
 
 # Geom groups: visibility switches for rendering layers (walls are never drawn).
 _AGENT_GROUP, _OBSTACLE_GROUP, _WALL_GROUP = 0, 1, 2
@@ -51,6 +65,15 @@ def planar_params(params: dict) -> dict:
             f"unknown planar params {sorted(unknown)}; valid: {', '.join(sorted(DEFAULT_PARAMS))}"
         )
     out = {**DEFAULT_PARAMS, **params}
+    if out["collision"] not in COLLISION_RULES:
+        raise ValueError(f"planar collision must be one of {', '.join(COLLISION_RULES)}, got "
+                         f"{out['collision']!r}")
+    half = out["collision_half"]
+    if isinstance(half, bool) or not isinstance(half, (int, float)) or not (
+            np.isfinite(half) and 0 <= half < ARENA_SIZE / 2):
+        raise ValueError(f"planar collision_half must be a float in [0, {ARENA_SIZE // 2}) px, "
+                         f"got {half!r}")
+    out["collision_half"] = float(half)
     core = out["obstacle_collision_radius"]
     if core is not None and not float(core) >= 0:
         raise ValueError(f"planar obstacle_collision_radius must be null (the drawn radius) or a "
@@ -81,6 +104,8 @@ def planar_mjcf(params: dict) -> str:
     z = 1.0  # all collision geoms overlap in z: the test is effectively 2-D
 
     r_hit = p["obstacle_collision_radius"]   # resolved by planar_params
+    if p["collision"] == "centre_box":  # tested without MuJoCo's contacts (PlanarGeometry.valid)
+        r_hit = 0.0
     collide = int(r_hit == r_obs)       # the drawn disc is the blocker, or only drawn
     obstacles = "\n".join(
         f'    <geom name="obstacle{k}" type="cylinder" size="{r_obs} {z}" '
@@ -143,10 +168,19 @@ class PlanarGeometry:
     Holds its own scratch MjData, so testing or rendering a state never disturbs a caller's data.
     The mujoco.Renderer is created lazily on first render and deliberately never closed (closing
     renderers and dm_control's physics.render in one process breaks EGL).
+
+    The centre_box rule is a point-in-box comparison done here in numpy, exactly PCC-pytorch's
+    inclusive bounds; MuJoCo's contacts would decide its boundary cases (a state on the arena's
+    edge, where the noise clip puts it) by their narrow phase's tolerance. The disc rule is
+    MuJoCo's contact test of the drawn agent against the obstacle discs and walls.
     """
 
-    def __init__(self, model: mujoco.MjModel):
+    def __init__(self, model: mujoco.MjModel, params: dict):
         self.model = model
+        self.params = params
+        self.rule = params["collision"]
+        self.half = float(params["collision_half"])
+        self.centres = np.asarray(params["obstacle_centres"], dtype=np.float64).reshape(-1, 2)
         self.data = mujoco.MjData(model)
         mujoco.mj_forward(model, self.data)  # computes the (static) camera pose once
         self.agent_geom = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "agent")
@@ -167,10 +201,10 @@ class PlanarGeometry:
         }
 
     def __getstate__(self) -> dict:  # the GL renderer cannot be pickled; rebuild it lazily
-        return {"model": self.model}
+        return {"model": self.model, "params": self.params}
 
     def __setstate__(self, state: dict) -> None:
-        self.__init__(state["model"])
+        self.__init__(state["model"], state["params"])
 
     # --- collision test ----------------------------------------------------------------------
     def _collides(self) -> bool:
@@ -185,12 +219,19 @@ class PlanarGeometry:
         return bool((agent_in & self._is_blocker[other]).any())
 
     def valid(self, s: np.ndarray) -> np.ndarray:
-        """Boolean [n]: is the agent square at each state s [n, 2] free of obstacles and walls.
+        """Boolean [n]: is each state s [n, 2] allowed by the collision rule.
 
-        A contact (MuJoCo penetration, margin 0) means invalid; exact touching is a measure-zero
-        set whose verdict is whatever MuJoCo's narrow phase reports (in practice: invalid).
+        centre_box: the box [s - half, s + half] lies in the arena and holds no obstacle centre
+        (bounds inclusive, as PCC-pytorch). disc: the agent square touches no obstacle disc or
+        wall; a contact (MuJoCo penetration, margin 0) means invalid, and exact touching is a
+        measure-zero set whose verdict is whatever MuJoCo's narrow phase reports (invalid).
         """
         s = np.asarray(s, dtype=np.float64).reshape(-1, 2)  # [n, 2]
+        if self.rule == "centre_box":
+            h = self.half
+            in_arena = np.all((s >= h) & (s <= ARENA_SIZE - h), axis=1)             # [n]
+            hit = (np.abs(s[:, None, :] - self.centres[None]) <= h).all(axis=2)    # [n, k]
+            return in_arena & ~hit.any(axis=1)
         inside_outer = np.all((s > self._outer_lo) & (s < self._outer_hi), axis=1)  # [n]
         ok = np.zeros(len(s), dtype=bool)
         for k in np.flatnonzero(inside_outer):
@@ -258,13 +299,21 @@ def _sample_valid(geometry: PlanarGeometry, rng, n: int, box: np.ndarray) -> np.
 
 def _move(geometry: PlanarGeometry, s: np.ndarray, u: np.ndarray, unit_noise: np.ndarray | None,
           noise: float, action_limit: float) -> tuple[np.ndarray, np.ndarray]:
-    """s' = s + clip(u) + noise * unit_noise, or s where that position is invalid.
+    """One planar move under the geometry's collision rule. centre_box: s + clip(u), or s where
+    that is invalid, then + noise * unit_noise clipped to the arena. disc: s + clip(u) + noise *
+    unit_noise, or s where that position is invalid (a rejected move does not move at all).
 
     s, u, unit_noise: [n, 2] (unit_noise standard normal draws, None = noise-free).
     Returns (s' [n, 2], the clipped action [n, 2]).
     """
     u = np.clip(u, -action_limit, action_limit)  # [n, 2]
     proposed = s + u  # [n, 2]
+    if geometry.rule == "centre_box":   # check the move, then add the noise, clipped to the arena
+        moved = np.where(geometry.valid(proposed)[:, None], proposed, s)
+        if unit_noise is None:
+            return moved, u
+        h = geometry.half
+        return np.clip(moved + noise * unit_noise, h, ARENA_SIZE - h), u
     if unit_noise is not None:
         proposed = proposed + noise * unit_noise  # noise unit: 1 px per coordinate
     ok = geometry.valid(proposed)  # [n]
@@ -275,9 +324,10 @@ def _move(geometry: PlanarGeometry, s: np.ndarray, u: np.ndarray, unit_noise: np
 class Planar(Domain):
     """E2C's planar navigation system, rendered and collision-tested by MuJoCo.
 
-    Dynamics: s' = s + clip(u, -3, 3) + n, n ~ N(0, (noise * 1 px)^2 I_2); if the agent square at
-    the proposed s' overlaps an obstacle (circle of radius 2.5 px) or leaves the 40x40 arena,
-    the move is rejected and s' = s (noise included: a rejected move does not move at all).
+    Dynamics (collision centre_box): s + clip(u, -3, 3) unless its 3x3-px box holds an obstacle
+    centre or leaves the 40x40 arena (then s), plus n ~ N(0, (noise * 1 px)^2 I_2), clipped to
+    the arena. The drawn agent is a 2x2-px square, the obstacles discs of radius 2.5 px.
+    Success region: within goal_radius + goal_kappa * noise px of the goal.
 
     Planning loss (Eq. 9) on the true state: J = sum_t (s_t - g)^T Q (s_t - g) + u_t^T R u_t with
     Q = cost_q I, R = cost_r I (defaults 0.01 each: one unit of cost per (10 px)^2 of distance to
@@ -294,7 +344,7 @@ class Planar(Domain):
     def __init__(self, params: dict, noise: float):
         super().__init__(planar_params(params), noise)
         self.xml = planar_mjcf(self.params)
-        self.geometry = PlanarGeometry(mujoco.MjModel.from_xml_string(self.xml))
+        self.geometry = PlanarGeometry(mujoco.MjModel.from_xml_string(self.xml), self.params)
         self.action_limit = float(self.params["action_limit"])
 
     # --- shapes and bounds -------------------------------------------------------------
@@ -366,10 +416,10 @@ class Planar(Domain):
         goal = _sample_valid(self.geometry, rng, n, np.asarray(self.params["goal_box"]))
         return start, goal
 
-    def goal_error(self, s: np.ndarray, goal: np.ndarray) -> np.ndarray:
-        """[n] ||s - goal||_2 / goal_radius (2 px)."""
+    def region_error(self, s: np.ndarray, goal: np.ndarray, widen: float) -> np.ndarray:
+        """[n] ||s - goal||_2 / (goal_radius + widen * 1 px): r_0 = 2 px, the unit 1 px."""
         dist = np.linalg.norm(np.asarray(s) - np.asarray(goal), axis=-1)  # [n]
-        return dist / float(self.params["goal_radius"])
+        return dist / (float(self.params["goal_radius"]) + widen * 1.0)
 
     @property
     def cost_Q(self) -> np.ndarray:
@@ -396,6 +446,14 @@ class Planar(Domain):
         eye = np.broadcast_to(np.eye(2), (n, 2, 2)).copy()
         return eye, eye.copy(), np.zeros((n, 2))
 
+    def rules(self) -> dict:
+        rule = {**super().rules(), "collision": self.params["collision"]}
+        if rule["collision"] == "disc":
+            rule["obstacle_collision_radius"] = self.params["obstacle_collision_radius"]
+        else:
+            rule["collision_half"] = self.params["collision_half"]
+        return rule
+
     def make_env(self, seed: int | None = None):
         """This domain as a dm_env: dm_control control.Environment over a Physics of the same MJCF.
 
@@ -409,6 +467,18 @@ class Planar(Domain):
         return control.Environment(
             physics, task, time_limit=steps * physics.timestep(), n_sub_steps=1
         )
+
+
+@DOMAINS.add("planar_blocking")
+class PlanarBlocking(Planar):
+    """The planar system under the collision rule before 2026-12-16 (collision disc): a move
+    whose drawn agent square would overlap an obstacle disc or leave the arena, noise included,
+    is rejected. Its own name, so its runs and tables never mix with planar's."""
+
+    name = "planar_blocking"
+
+    def __init__(self, params: dict, noise: float):
+        super().__init__({"collision": "disc", **params}, noise)
 
 
 class PlanarTask(control.Task):
@@ -438,7 +508,7 @@ class PlanarTask(control.Task):
 
     def _geometry_of(self, physics) -> PlanarGeometry:
         if self._geometry is None or self._geometry.model is not physics.model.ptr:
-            self._geometry = PlanarGeometry(physics.model.ptr)
+            self._geometry = PlanarGeometry(physics.model.ptr, self._domain.params)
         return self._geometry
 
     def _place(self, physics, s: np.ndarray) -> None:
