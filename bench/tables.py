@@ -1,11 +1,14 @@
 """The paper's tables from the run directories: every run -> one tidy frame -> table{N}.{md,csv,tex}.
 
 The tidy frame (results/runs.csv) has one row per (env, model, noise, seed, metric) with the run's
-profile and status. A table is a view of it: the runs of one env and profile, rows noise x model
-as in the paper, cells mean ± std over the seeds that finished with status ok (failed seeds are
-counted beside, never averaged in), success as a percentage, the number of finished seeds, the
-paper's value beside each cell, the oracle and random reference rows, and a Welch t-test p-value
-for RCE vs E2C per noise level and metric.
+profile, status, rule set and folder. A table is a view of it: the runs of one env and profile,
+rows noise x model as in the paper, cells mean ± std over the seeds that finished with status ok
+(failed seeds are counted beside, never averaged in), success as a percentage of the episodes,
+the number of finished seeds, the paper's value beside each cell, the oracle and random reference
+rows, a Welch t-test p-value for RCE vs E2C per noise level and metric, and 95% intervals: a
+bootstrap interval of each mean and a binomial interval of each rate. A second table holds the
+goal metrics (SPEC section 4) that set our numbers beside PCC's and PC3's. All runs of a table
+must have been made under one rule set (metrics.json "rules"), else MixedRulesError.
 """
 from __future__ import annotations
 
@@ -24,15 +27,33 @@ from bench.io import atomic_write_text
 
 log = logging.getLogger(__name__)
 
-METRICS = ("recon_loss", "pred_loss", "plan_loss", "success")
-TIDY_METRICS = METRICS + ("reached", "final_goal_error", "latent_r2",
-                          "train_seconds", "plan_seconds", "data_seconds")
-TIDY_COLUMNS = ["env", "model", "noise", "seed", "profile", "status", "metric", "value"]
+METRICS = ("recon_loss", "pred_loss", "plan_loss", "success")   # the paper's table
+GOAL_METRICS = ("time_in_goal", "success_strict", "success_clean", "plan_loss_clean", "reached",
+                "final_goal_error")                               # the second table
+SUMMARY_METRICS = METRICS + GOAL_METRICS
+RATES = ("success", "success_strict", "success_clean", "reached")  # fractions of the episodes
+PERCENT = RATES + ("time_in_goal",)                               # shown x 100
+TIDY_METRICS = SUMMARY_METRICS + ("latent_r2", "train_seconds", "plan_seconds", "data_seconds",
+                                  "episodes")
+TIDY_COLUMNS = ["env", "model", "noise", "seed", "profile", "status", "rules", "run", "metric",
+                "value"]
 TITLES = {"recon_loss": "Reconstruction loss", "pred_loss": "Prediction loss",
-          "plan_loss": "Planning loss", "success": "Success rate"}
+          "plan_loss": "Planning loss", "success": "Success rate",
+          "time_in_goal": "% time in goal", "success_strict": "Success, fixed r_0",
+          "success_clean": "Success, noise-free", "plan_loss_clean": "Planning loss, noise-free",
+          "reached": "Reached", "final_goal_error": "Final goal error"}
 PAPER_KEYS = {"recon_loss": "recon", "pred_loss": "pred", "plan_loss": "plan", "success": "success"}
 MODEL_LABELS = {"rce": "RCE", "e2c": "E2C", "oracle": "oracle", "random": "random"}
 DASH = "—"
+LEGACY_RULES = "legacy (before 2026-12-16)"   # runs that record no "rules"
+CONFIDENCE = 0.95
+BOOTSTRAP_RESAMPLES = 9999
+BOOTSTRAP_SEED = 0
+BINOMIAL_METHOD = "exact"   # Clopper-Pearson
+
+
+class MixedRulesError(ValueError):
+    """The runs of one table were made under different rule sets (success rule, kappa, ...)."""
 
 
 # --- runs -> tidy frame --------------------------------------------------------------------------
@@ -42,6 +63,20 @@ def run_dirs(results_dir: str | Path) -> list[Path]:
     root = Path(results_dir) / "runs"
     return [p.parent for p in sorted(root.glob("*/*/noise=*/seed=*/metrics.json"))
             if not any(part.endswith(".partial") for part in p.relative_to(root).parts)]
+
+
+def rules_label(rules: dict | None) -> str:
+    """A run's rule set (metrics.json "rules") as one label, keys sorted; none: LEGACY_RULES."""
+    if not rules:
+        return LEGACY_RULES
+    return ", ".join(f"{key}={value}" for key, value in sorted(rules.items()))
+
+
+def episode_count(m: dict) -> int:
+    """The run's planning episodes (the length of its per-episode record; 1, plan.episodes'
+    default, where it has none): the n of each of its rates."""
+    per_episode = (m.get("episodes") or {}).get("success")
+    return len(per_episode) if per_episode else 1
 
 
 def collect(results_dir: str | Path) -> pd.DataFrame:
@@ -55,10 +90,11 @@ def collect(results_dir: str | Path) -> pd.DataFrame:
             log.warning("skipping %s: unreadable metrics.json (%s)", run, err)
             continue
         for metric in TIDY_METRICS:
-            value = m.get(metric)
+            value = episode_count(m) if metric == "episodes" else m.get(metric)
             rows.append({"env": m["env"], "model": m["model"], "noise": float(m["noise"]),
                          "seed": int(m["seed"]), "profile": m.get("profile"),
-                         "status": m.get("status"), "metric": metric,
+                         "status": m.get("status"), "rules": rules_label(m.get("rules")),
+                         "run": str(run), "metric": metric,
                          "value": math.nan if value is None else float(value)})
     return pd.DataFrame(rows, columns=TIDY_COLUMNS)
 
@@ -153,11 +189,77 @@ def welch_p(a: np.ndarray, b: np.ndarray) -> float:
         return float(ttest_ind(a, b, equal_var=False).pvalue)
 
 
+def bootstrap_ci(values: np.ndarray) -> tuple[float, float]:
+    """95% BCa bootstrap interval of the mean of `values` (scipy.stats.bootstrap, 9999 resamples,
+    a generator seeded with BOOTSTRAP_SEED per call: the same table on every build). Fewer than 2
+    values: (NaN, NaN), one seed says nothing about the spread. All values equal: (v, v), the
+    mean of every resample (BCa's acceleration would be 0/0). It never leaves the range of the
+    values, so at a few seeds it is narrower than the truth."""
+    from scipy.stats import bootstrap
+
+    values = np.asarray(values, float)
+    if len(values) < 2:
+        return math.nan, math.nan
+    if np.all(values == values[0]):
+        return float(values[0]), float(values[0])
+    ci = bootstrap((values,), np.mean, n_resamples=BOOTSTRAP_RESAMPLES, confidence_level=CONFIDENCE,
+                   method="BCa", rng=np.random.default_rng(BOOTSTRAP_SEED)).confidence_interval
+    return float(ci.low), float(ci.high)
+
+
+def binomial_ci(k: int, n: int) -> tuple[float, float]:
+    """95% Clopper-Pearson interval of the rate k/n (scipy.stats.binomtest(k, n).proportion_ci,
+    method 'exact'); (NaN, NaN) for n = 0. It treats the n episodes as independent trials of one
+    rate: how much the rate varies between trained models (seeds) is the std beside it."""
+    from scipy.stats import binomtest
+
+    if n == 0:
+        return math.nan, math.nan
+    ci = binomtest(k, n).proportion_ci(confidence_level=CONFIDENCE, method=BINOMIAL_METHOD)
+    return float(ci.low), float(ci.high)
+
+
+def table_rules(rows: pd.DataFrame, spec: TableSpec) -> str:
+    """The one rule set of the table's runs with status ok (the runs whose numbers it shows; DASH
+    if none); MixedRulesError naming each set, its count and a few of its runs if there are
+    several."""
+    runs = rows[rows["status"] == "ok"].drop_duplicates("run")
+    sets = runs.groupby("rules")["run"].apply(sorted)
+    if len(sets) <= 1:
+        return sets.index[0] if len(sets) else DASH
+    listed = "; ".join(f"[{rules}] {len(paths)} run{'' if len(paths) == 1 else 's'}, e.g. "
+                       + ", ".join(paths[:3]) for rules, paths in sets.items())
+    raise MixedRulesError(f"the runs of {spec.name} ({spec.env}, profile {spec.profile}) were made "
+                          f"under {len(sets)} rule sets, and a table compares runs of one: "
+                          f"{listed}; rerun or move away the runs of all but one set")
+
+
+def _cells(wide: pd.DataFrame, metric: str) -> tuple[np.ndarray, dict]:
+    """One metric's per-seed values (seed order, x 100 for PERCENT) and its summary columns:
+    mean (a rate: 100 k / n, its k successes of n episodes over the seeds), std (ddof 1) over
+    the seeds, 95% interval (a rate: binomial_ci(k, n); else bootstrap_ci of the seeds' values)."""
+    finite = np.isfinite(wide[metric].to_numpy(float))
+    per_seed = wide[metric].to_numpy(float)[finite]
+    scaled = per_seed * (100.0 if metric in PERCENT else 1.0)
+    std = float(scaled.std(ddof=1)) if len(scaled) > 1 else math.nan
+    if metric in RATES:
+        episodes = wide["episodes"].to_numpy(float)[finite]
+        k, n = int(np.rint(per_seed * episodes).sum()), int(episodes.sum())
+        low, high = binomial_ci(k, n)
+        return scaled, {f"{metric}_mean": 100.0 * k / n if n else math.nan, f"{metric}_std": std,
+                        f"{metric}_ci_low": 100.0 * low, f"{metric}_ci_high": 100.0 * high,
+                        f"{metric}_k": k, f"{metric}_n": n}
+    low, high = bootstrap_ci(scaled)
+    return scaled, {f"{metric}_mean": float(scaled.mean()) if len(scaled) else math.nan,
+                    f"{metric}_std": std, f"{metric}_ci_low": low, f"{metric}_ci_high": high}
+
+
 def summarise(frame: pd.DataFrame, spec: TableSpec) -> pd.DataFrame:
-    """One row per (noise, model) in the paper's order: seed counts, mean and std (ddof 1) of
-    each metric over the seeds with status ok (success in %), the paper's values, and the Welch
-    p-value of models[0] vs models[1] on both compared rows."""
+    """One row per (noise, model) in the paper's order: seed counts, the table's rule set, the
+    summary columns of each metric (_cells) over the seeds with status ok, the paper's values,
+    and the Welch p-value of models[0] vs models[1] on both compared rows."""
     rows = select(frame, spec)
+    rules = table_rules(rows, spec)
     out = []
     for noise in spec.noise:
         at_noise = rows[rows["noise"].map(noise_label) == noise_label(noise)]
@@ -166,23 +268,23 @@ def summarise(frame: pd.DataFrame, spec: TableSpec) -> pd.DataFrame:
             runs = at_noise[at_noise["model"] == model]
             status = runs.drop_duplicates("seed").set_index("seed")["status"]
             ok = runs[runs["status"] == "ok"]
+            wide = (ok.pivot(index="seed", columns="metric", values="value")
+                    .reindex(columns=list(TIDY_METRICS)).sort_index())
             n_ok, n_failed = int((status == "ok").sum()), int((status != "ok").sum())
             row = {"table": spec.table, "env": spec.env, "profile": spec.profile, "noise": noise,
                    "model": model, "role": "compared" if model in spec.models else "reference",
-                   "seeds": spec.seeds, "n_ok": n_ok, "n_failed": n_failed,
+                   "rules": rules, "seeds": spec.seeds, "n_ok": n_ok, "n_failed": n_failed,
                    "n_missing": spec.seeds - n_ok - n_failed}
-            for metric in METRICS:
-                v = ok[ok["metric"] == metric].sort_values("seed")["value"].to_numpy(float)
-                v = v[np.isfinite(v)] * (100.0 if metric == "success" else 1.0)
-                values[model, metric] = v
-                row[f"{metric}_mean"] = float(v.mean()) if len(v) else math.nan
-                row[f"{metric}_std"] = float(v.std(ddof=1)) if len(v) > 1 else math.nan
-                paper_mean, paper_std = spec.paper_value(model, noise, metric)
-                row[f"paper_{metric}_mean"], row[f"paper_{metric}_std"] = paper_mean, paper_std
+            for metric in SUMMARY_METRICS:
+                values[model, metric], cells = _cells(wide, metric)
+                row.update(cells)
+                if metric in PAPER_KEYS:
+                    paper_mean, paper_std = spec.paper_value(model, noise, metric)
+                    row[f"paper_{metric}_mean"], row[f"paper_{metric}_std"] = paper_mean, paper_std
             out.append(row)
         if len(spec.models) >= 2:
             first, second = spec.models[:2]
-            for metric in METRICS:
+            for metric in SUMMARY_METRICS:
                 p = welch_p(values[first, metric], values[second, metric])
                 for row in out[-len(spec.all_models):]:
                     row[f"{metric}_p"] = p if row["model"] in (first, second) else math.nan
@@ -196,16 +298,23 @@ def _as_printed(v: float) -> str:
     return f"{v:.1f}" if round(v, 1) == v else f"{v:.2f}"
 
 
-def _cell(mean: float, std: float, metric: str, paper: bool = False) -> str:
-    """`mean ± std` with 2 decimals below 10 and 1 above (the paper's values as it prints them)."""
+def _cell(mean: float, std: float, metric: str, paper: bool = False,
+          ci: tuple[float, float] = (math.nan, math.nan)) -> str:
+    """`mean ± std` with 2 decimals below 10 and 1 above (the paper's values as it prints them), a
+    rate as `mean%`; then ` [low, high]` where an interval is given."""
     if not math.isfinite(mean):
         return DASH
-    if metric == "success":
-        return f"{mean:.0f}%"   # the paper's rates are multiples of 5%
-    if paper:
+    if metric in RATES:
+        text, digits = f"{mean:.0f}%", 0   # the paper's rates are multiples of 5%
+    elif paper:
         return f"{_as_printed(mean)} ± {_as_printed(std)}" if math.isfinite(std) else _as_printed(mean)
-    digits = 2 if abs(mean) < 10 else 1
-    return f"{mean:.{digits}f} ± {std:.{digits}f}" if math.isfinite(std) else f"{mean:.{digits}f}"
+    else:
+        digits = 2 if abs(mean) < 10 else 1
+        text = f"{mean:.{digits}f}" + (f" ± {std:.{digits}f}" if math.isfinite(std) else "")
+    low, high = ci
+    if math.isfinite(low) and math.isfinite(high):
+        text += f" [{low:.{digits}f}, {high:.{digits}f}]"
+    return text
 
 
 def _p(p: float) -> str:
@@ -219,30 +328,36 @@ def _seeds(row) -> str:
     return text + (f" ({row['n_failed']} failed)" if row["n_failed"] else "")
 
 
-def table_rows(summary: pd.DataFrame, spec: TableSpec) -> list[list[str]]:
-    """The display rows (Σ, model, seeds, then ours | paper per metric), with a p-value row per
-    noise level after the compared models."""
+def header(metrics: tuple[str, ...], paper: bool) -> list[str]:
+    """The column titles: Σ, model, seeds, then each metric [and the paper's value]."""
+    return ["Σ", "model", "seeds"] + [x for m in metrics for x in (TITLES[m], "paper")[:1 + paper]]
+
+
+def table_rows(summary: pd.DataFrame, spec: TableSpec, metrics: tuple[str, ...] = METRICS,
+               paper: bool = True, ci: bool = False) -> list[list[str]]:
+    """The display rows (Σ, model, seeds, then ours [| paper] per metric, ours with its interval
+    if `ci`), with a p-value row per noise level after the compared models."""
     lines = []
     for noise in spec.noise:
         block = summary[summary["noise"].map(noise_label) == noise_label(noise)]
         for i, (_, row) in enumerate(block.iterrows()):
             cells = [noise_label(noise), MODEL_LABELS.get(row["model"], row["model"]), _seeds(row)]
-            for metric in METRICS:
-                cells += [_cell(row[f"{metric}_mean"], row[f"{metric}_std"], metric),
-                          _cell(row[f"paper_{metric}_mean"], row[f"paper_{metric}_std"], metric, True)
-                          if row["role"] == "compared" else ""]
+            for metric in metrics:
+                interval = ((row[f"{metric}_ci_low"], row[f"{metric}_ci_high"]) if ci
+                            else (math.nan, math.nan))
+                cells.append(_cell(row[f"{metric}_mean"], row[f"{metric}_std"], metric,
+                                   ci=interval))
+                if paper:
+                    cells.append(_cell(row[f"paper_{metric}_mean"], row[f"paper_{metric}_std"],
+                                       metric, True) if row["role"] == "compared" else "")
             lines.append(cells)
             if len(spec.models) >= 2 and i == len(spec.models) - 1:
                 first, second = (MODEL_LABELS.get(m, m) for m in spec.models[:2])
-                label = f"Welch p, {first} vs {second}"
-                p_row = [noise_label(noise), label, ""]
-                for metric in METRICS:
-                    p_row += [_p(row[f"{metric}_p"]), ""]
+                p_row = [noise_label(noise), f"Welch p, {first} vs {second}", ""]
+                for metric in metrics:
+                    p_row += [_p(row[f"{metric}_p"])] + [""] * paper
                 lines.append(p_row)
     return lines
-
-
-HEADER = ["Σ", "model", "seeds"] + [x for m in METRICS for x in (TITLES[m], "paper")]
 
 
 def counts(summary: pd.DataFrame) -> dict[str, int]:
@@ -251,7 +366,13 @@ def counts(summary: pd.DataFrame) -> dict[str, int]:
             "expected": int(summary["seeds"].sum())}
 
 
-def note(spec: TableSpec, summary: pd.DataFrame) -> str:
+INTERVALS = (f"[low, high]: 95% intervals; of a mean, BCa bootstrap over the seeds "
+             f"(scipy.stats.bootstrap, {BOOTSTRAP_RESAMPLES} resamples, seed {BOOTSTRAP_SEED}; "
+             f"none below 2 seeds); of a rate, Clopper-Pearson over the episodes "
+             f"(scipy.stats.binomtest(k, n).proportion_ci, method {BINOMIAL_METHOD}).")
+
+
+def note(spec: TableSpec, summary: pd.DataFrame, ci: bool = False) -> str:
     c = counts(summary)
     return (f"{spec.env}, profile {spec.profile}, seeds 0..{spec.seeds - 1}: {c['ok']}/"
             f"{c['expected']} runs finished, {c['failed']} failed, {c['missing']} missing. Cells: "
@@ -259,14 +380,33 @@ def note(spec: TableSpec, summary: pd.DataFrame) -> str:
             f"counted in the seeds column, never averaged in; success: % of those runs' episodes "
             f"that succeeded; Welch p: two-sided, unequal variances. paper: the paper's Table "
             f"{spec.table} (20 runs); absolute planning losses depend on each implementation's Q "
-            f"and R (README).")
+            f"and R (README). Rules: {summary['rules'].iloc[0]}." + (f" {INTERVALS}" if ci else ""))
 
 
-def to_markdown(summary: pd.DataFrame, spec: TableSpec) -> str:
-    lines = [f"### Table {spec.table}: {spec.title}", "", note(spec, summary), "",
-             "| " + " | ".join(HEADER) + " |",
-             "|" + "|".join(["---:", ":---", "---:"] + ["---:"] * (len(HEADER) - 3)) + "|"]
-    lines += ["| " + " | ".join(cells) + " |" for cells in table_rows(summary, spec)]
+def goal_note(ci: bool = False) -> str:
+    return ("Beside PCC's and PC3's tables: % time in goal: the fraction of the T steps inside "
+            "the noise-free goal region r_0 (their goal_counter / horizon), mean ± std over the "
+            "seeds; success, fixed r_0: the success rule with r_0 at every noise level; "
+            "noise-free: the same model and planner on the noise-free system; reached: % of the "
+            "episodes inside the goal region at some step; final goal error: mean ± std over the "
+            "seeds; — where the runs do not record it." + (f" {INTERVALS}" if ci else ""))
+
+
+def _md_table(summary: pd.DataFrame, spec: TableSpec, metrics: tuple[str, ...], paper: bool,
+              ci: bool) -> list[str]:
+    head = header(metrics, paper)
+    lines = ["| " + " | ".join(head) + " |",
+             "|" + "|".join(["---:", ":---", "---:"] + ["---:"] * (len(head) - 3)) + "|"]
+    return lines + ["| " + " | ".join(cells) + " |"
+                    for cells in table_rows(summary, spec, metrics, paper, ci)]
+
+
+def to_markdown(summary: pd.DataFrame, spec: TableSpec, ci: bool = False) -> str:
+    """The paper's table, then the goal metrics' table; with `ci`, each cell with its interval."""
+    lines = [f"### Table {spec.table}: {spec.title}", "", note(spec, summary, ci), "",
+             *_md_table(summary, spec, METRICS, True, ci), "",
+             f"#### Table {spec.table}, goal metrics", "", goal_note(ci), "",
+             *_md_table(summary, spec, GOAL_METRICS, False, ci)]
     return "\n".join(lines) + "\n"
 
 
@@ -277,24 +417,34 @@ def _tex(text: str) -> str:
     return text
 
 
-def to_latex(summary: pd.DataFrame, spec: TableSpec) -> str:
-    """A booktabs table in the paper's layout (needs \\usepackage{booktabs})."""
-    metric_heads = " & ".join(rf"\multicolumn{{2}}{{c}}{{{TITLES[m]}}}" for m in METRICS)
-    rules = " ".join(rf"\cmidrule(lr){{{4 + 2 * i}-{5 + 2 * i}}}" for i in range(len(METRICS)))
-    lines = [r"\begin{table*}[t]", r"\centering\small",
-             rf"\caption{{{_tex(f'{spec.title}. ' + note(spec, summary))}}}",
-             rf"\label{{tbl:{spec.name}}}",
-             r"\begin{tabular}{c l c " + "r r " * len(METRICS) + "}", r"\toprule",
-             rf"$\Sigma$ & model & seeds & {metric_heads} \\", rules,
-             " & & & " + " & ".join(["ours & paper"] * len(METRICS)) + r" \\", r"\midrule"]
+def _latex_table(summary: pd.DataFrame, spec: TableSpec, metrics: tuple[str, ...], paper: bool,
+                 caption: str, label: str) -> list[str]:
+    span = 2 if paper else 1
+    heads = " & ".join(rf"\multicolumn{{{span}}}{{c}}{{{_tex(TITLES[m])}}}" for m in metrics)
+    rules = " ".join(rf"\cmidrule(lr){{{4 + span * i}-{3 + span * (i + 1)}}}"
+                     for i in range(len(metrics)))
+    lines = [r"\begin{table*}[t]", r"\centering\small", rf"\caption{{{_tex(caption)}}}",
+             rf"\label{{{label}}}", r"\begin{tabular}{c l c " + "r " * span * len(metrics) + "}",
+             r"\toprule", rf"$\Sigma$ & model & seeds & {heads} \\", rules]
+    if paper:
+        lines.append(" & & & " + " & ".join(["ours & paper"] * len(metrics)) + r" \\")
+    lines.append(r"\midrule")
     previous = None
-    for cells in table_rows(summary, spec):
+    for cells in table_rows(summary, spec, metrics, paper, ci=True):
         if previous is not None and cells[0] != previous:
             lines.append(r"\midrule")
         shown = [""] + cells[1:] if cells[0] == previous else cells
         previous = cells[0]
         lines.append(" & ".join(_tex(c) for c in shown) + r" \\")
-    lines += [r"\bottomrule", r"\end{tabular}", r"\end{table*}"]
+    return lines + [r"\bottomrule", r"\end{tabular}", r"\end{table*}"]
+
+
+def to_latex(summary: pd.DataFrame, spec: TableSpec) -> str:
+    """The two tables as booktabs tables (needs \\usepackage{booktabs}), cells with intervals."""
+    lines = _latex_table(summary, spec, METRICS, True, f"{spec.title}. {note(spec, summary, True)}",
+                         f"tbl:{spec.name}")
+    lines += _latex_table(summary, spec, GOAL_METRICS, False,
+                          f"{spec.title}, goal metrics. {goal_note(True)}", f"tbl:{spec.name}-goal")
     return "\n".join(lines) + "\n"
 
 
@@ -318,12 +468,14 @@ class Built:
         return text
 
 
-def build(spec: TableSpec, results_dir: str | Path) -> Built:
-    """Collect every run, save the tidy frame (results/runs.csv) and the table's md, csv, tex."""
+def build(spec: TableSpec, results_dir: str | Path, ci: bool = False) -> Built:
+    """Collect every run, save the tidy frame (results/runs.csv) and the table's md, csv, tex
+    (the intervals always in csv and tex, in the md with `ci`). Nothing is written if the runs
+    mix rule sets (MixedRulesError)."""
     frame = collect(results_dir)
     summary = summarise(frame, spec)
     out = Path(results_dir) / "tables"
-    markdown = to_markdown(summary, spec)
+    markdown = to_markdown(summary, spec, ci)
     paths = [save_tidy(frame, results_dir), out / f"{spec.name}.md", out / f"{spec.name}.csv",
              out / f"{spec.name}.tex"]
     atomic_write_text(paths[1], markdown)

@@ -1,14 +1,19 @@
-"""Tables from run directories: exact means, stds, counts and Welch p-values on synthetic runs."""
+"""Tables from run directories: exact means, stds, counts, Welch p-values, intervals and rule
+sets on synthetic runs."""
 import csv
+import dataclasses
 import json
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 from omegaconf import OmegaConf
 from scipy.special import stdtr
+from scipy.stats import binomtest, bootstrap
 
-from bench.tables import METRICS, TIDY_METRICS, TableSpec, build, collect
+from bench.tables import (LEGACY_RULES, METRICS, TIDY_METRICS, MixedRulesError, TableSpec, build,
+                          collect)
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER_CSV = ROOT.parent / "shared" / "paper_tables.csv"
@@ -38,14 +43,16 @@ FAILED = {("e2c", 0, 3), ("e2c", 2, 1)}
 
 
 def write_run(root, model, noise, seed, values=(None,) * 4, status="ok", profile="quick",
-              env="planar", folder=None):
+              env="planar", folder=None, **extra):
+    """A run's folder and metrics.json; `extra`: further keys (success_strict, rules, episodes)."""
     run = root / "runs" / env / model / f"noise={noise:g}" / (folder or f"seed={seed}")
     run.mkdir(parents=True)
     metrics = {"model": model, "env": env, "noise": float(noise), "seed": seed,
                "profile": profile, "status": status, "reason": None if status == "ok" else "diverged",
                **dict(zip(METRICS, values)), "latent_r2": None, "train_seconds": 1.5,
-               "plan_seconds": 0.5, "data_seconds": 0.1}
+               "plan_seconds": 0.5, "data_seconds": 0.1, **extra}
     (run / "metrics.json").write_text(json.dumps(metrics))
+    return run
 
 
 @pytest.fixture()
@@ -195,3 +202,172 @@ def test_table_command_picks_the_profile_there_is_and_says_what_is_missing(tmp_p
     assert code == 0 and "1/80 runs finished" in out
     code, out, err = rce_bench(capsys, "table", "table9")
     assert code == 2 and "unknown table 'table9'; valid: table1, table2, table3, table4" in err
+
+
+def scipy_bootstrap(values, seed=0):
+    """scipy's 95% BCa interval of the mean with the documented resamples and generator seed."""
+    ci = bootstrap((np.asarray(values, float),), np.mean, n_resamples=9999, confidence_level=0.95,
+                   method="BCa", rng=np.random.default_rng(seed)).confidence_interval
+    return ci.low, ci.high
+
+
+def scipy_binomial(k, n):
+    """scipy's 95% Clopper-Pearson interval of k/n, in %."""
+    ci = binomtest(k, n).proportion_ci(confidence_level=0.95, method="exact")
+    return 100 * ci.low, 100 * ci.high
+
+
+def interval(row, metric):
+    return row[f"{metric}_ci_low"], row[f"{metric}_ci_high"]
+
+
+def test_bootstrap_interval_is_scipys_and_the_same_on_every_build(results, tmp_path_factory):
+    built = build(SPEC, results)
+    s = built.summary.set_index(["noise", "model"])
+    for model in ("rce", "e2c"):
+        v = column(model, 0, 2)   # plan_loss in seed order
+        low, high = interval(s.loc[(0.0, model)], "plan_loss")
+        assert (low, high) == pytest.approx(scipy_bootstrap(v), rel=1e-12)
+        assert low < mean(v) < high
+    assert all(math.isnan(x) for x in interval(s.loc[(2.0, "e2c")], "plan_loss"))   # one seed
+    # intervals in the md only with ci=True, in the tex always
+    low, high = interval(s.loc[(0.0, "rce")], "plan_loss")
+    cell = f"12.0 ± 2.2 [{low:.1f}, {high:.1f}]"
+    assert cell not in built.markdown
+    assert "| 0 | RCE | 4/4 | 2.50 ± 1.29 | 3.6 ± 1.7 |" in built.markdown
+    assert cell.replace("±", r"$\pm$") in (results / "tables" / "table1.tex").read_text()
+    assert cell in build(SPEC, results, ci=True).markdown
+    first = (results / "tables" / "table1.csv").read_text()
+    build(SPEC, results)
+    assert (results / "tables" / "table1.csv").read_text() == first
+    # 12 distinct seeds: enough distinct resample means that the generator's seed shows
+    many = tmp_path_factory.mktemp("many")
+    v = [10.3, 12.9, 11.1, 15.7, 9.2, 13.4, 10.8, 14.1, 12.2, 11.6, 16.5, 9.9]
+    for seed, plan in enumerate(v):
+        write_run(many, "rce", 0, seed, (1.0, 1.0, plan, 1.0))
+    got = interval(build(dataclasses.replace(SPEC, seeds=12), many).summary.iloc[0], "plan_loss")
+    assert got == pytest.approx(scipy_bootstrap(v, seed=0), rel=1e-12)
+    assert got != pytest.approx(scipy_bootstrap(v, seed=1), rel=1e-9)
+
+
+def test_success_rate_and_its_binomial_interval_count_episodes(tmp_path):
+    # rce: 1 of 2 and 2 of 3 episodes = 3 of 5 (60%; the mean of the runs' rates is 58.3%)
+    write_run(tmp_path, "rce", 0, 0, (1.0, 1.0, 1.0, 0.5), episodes={"success": [1.0, 0.0]})
+    write_run(tmp_path, "rce", 0, 1, (1.0, 1.0, 1.0, 2 / 3), episodes={"success": [1.0, 1.0, 0.0]})
+    write_run(tmp_path, "e2c", 0, 0, (1.0, 1.0, 1.0, 0.0), episodes={"success": [0.0] * 5})
+    write_run(tmp_path, "oracle", 0, 0, (None, None, 1.0, 1.0), episodes={"success": [1.0] * 5})
+    built = build(SPEC, tmp_path)
+    s = built.summary.set_index(["noise", "model"])
+    for model, k in (("rce", 3), ("e2c", 0), ("oracle", 5)):
+        row = s.loc[(0.0, model)]
+        assert (row["success_k"], row["success_n"]) == (k, 5)
+        assert row["success_mean"] == pytest.approx(100 * k / 5, abs=1e-12)
+        assert interval(row, "success") == pytest.approx(scipy_binomial(k, 5), rel=1e-12)
+    assert s.loc[(0.0, "e2c"), "success_ci_low"] == 0.0
+    assert s.loc[(0.0, "oracle"), "success_ci_high"] == 100.0
+    with_ci = build(SPEC, tmp_path, ci=True).markdown
+    assert "60% [15, 95]" in with_ci                             # 14.7%, 94.7%
+    assert "| 0 | RCE | 2/4 | 1.00 ± 0.00 [1.00, 1.00] |" in with_ci   # all equal: (v, v)
+    assert "60% |" in built.markdown and "60% [" not in built.markdown
+
+
+GOAL_KEYS = ("time_in_goal", "success_strict", "success_clean", "plan_loss_clean", "reached",
+             "final_goal_error")
+GOAL = {   # (model, seed) at noise 0 -> the values of GOAL_KEYS
+    ("rce", 0): (0.5, 1.0, 1.0, 5.0, 1.0, 1.0), ("rce", 1): (0.25, 0.0, 1.0, 6.0, 1.0, 2.0),
+    ("rce", 2): (0.0, 0.0, 1.0, 7.0, 1.0, 3.0), ("rce", 3): (0.25, 0.0, 0.0, 8.0, 0.0, 4.0),
+    ("random", 0): (0.0, 0.0, 0.0, 90.0, 0.0, 30.0),
+    ("random", 1): (0.0, 0.0, 0.0, 80.0, 0.0, 20.0),
+}
+
+
+def test_goal_metrics_table_and_tidy_frame(tmp_path):
+    for (model, seed), values in GOAL.items():
+        write_run(tmp_path, model, 0, seed, (1.0, 1.0, 1.0, 1.0), **dict(zip(GOAL_KEYS, values)))
+    write_run(tmp_path, "e2c", 0, 0, (1.0, 1.0, 1.0, 1.0))   # an old run: no goal metrics
+    built = build(SPEC, tmp_path, ci=True)
+    s = built.summary.set_index(["noise", "model"])
+    rce = s.loc[(0.0, "rce")]
+    time_in_goal = [50.0, 25.0, 0.0, 25.0]   # %
+    assert rce["time_in_goal_mean"] == 25.0
+    assert rce["time_in_goal_std"] == pytest.approx(std(time_in_goal), abs=1e-12)
+    assert interval(rce, "time_in_goal") == pytest.approx(scipy_bootstrap(time_in_goal), rel=1e-12)
+    rates = rce[["success_strict_mean", "success_clean_mean", "reached_mean"]]
+    assert tuple(rates) == (25.0, 75.0, 75.0)
+    assert interval(rce, "success_strict") == pytest.approx(scipy_binomial(1, 4), rel=1e-12)
+    assert interval(rce, "success_clean") == pytest.approx(scipy_binomial(3, 4), rel=1e-12)
+    assert (rce["plan_loss_clean_mean"], rce["final_goal_error_mean"]) == (6.5, 2.5)
+    # all-equal values: the degenerate interval (v, v); a run without the metric: no cell
+    assert interval(s.loc[(0.0, "random")], "time_in_goal") == (0.0, 0.0)
+    assert math.isnan(s.loc[(0.0, "e2c"), "time_in_goal_mean"])
+    assert s.loc[(0.0, "e2c"), "success_clean_n"] == 0
+    plain = build(SPEC, tmp_path).markdown
+    assert "| 0 | RCE | 4/4 | 25.0 ± 20.4 | 25% | 75% | 6.50 ± 1.29 | 75% | 2.50 ± 1.29 |" in plain
+    assert "| 0 | E2C | 1/4 | — | — | — | — | — | — |" in plain
+    low, high = scipy_binomial(1, 4)
+    assert f"25% [{low:.0f}, {high:.0f}]" in built.markdown
+    assert "0.00 ± 0.00 [0.00, 0.00]" in built.markdown   # random's time in goal
+    header = set(next(csv.reader((tmp_path / "tables" / "table1.csv").open())))
+    for key in GOAL_KEYS:
+        assert {f"{key}_mean", f"{key}_std", f"{key}_ci_low", f"{key}_ci_high"} <= header
+    assert {"success_strict_k", "success_strict_n", "success_ci_low", "success_ci_high"} <= header
+    tidy = collect(tmp_path).set_index(["model", "seed", "metric"])["value"]
+    assert tidy["rce", 3, "time_in_goal"] == 0.25 and tidy["rce", 3, "plan_loss_clean"] == 8.0
+    assert tidy["rce", 0, "success_strict"] == 1.0 and tidy["rce", 3, "success_clean"] == 0.0
+    assert math.isnan(tidy["e2c", 0, "success_clean"]) and tidy["e2c", 0, "episodes"] == 1
+
+
+PLANAR_RULES = {"success": "reached-and-final", "kappa": 1.5, "collision": "centre_box"}
+PLANAR_LABEL = "collision=centre_box, kappa=1.5, success=reached-and-final"
+OTHER_RULES = {"success": "reached-and-final", "kappa": 2.0, "collision": "centre_box"}
+OTHER_LABEL = "collision=centre_box, kappa=2.0, success=reached-and-final"
+
+
+def rules_runs(root, rules_of_seed):
+    """rce and e2c runs at noise 0 with seed s under rules_of_seed[s] (None: a legacy run)."""
+    paths = {}
+    for seed, rules in enumerate(rules_of_seed):
+        for model in ("rce", "e2c"):
+            extra = {} if rules is None else {"rules": rules}
+            paths[model, seed] = write_run(root, model, 0, seed, (1.0, 1.0, 1.0, 1.0), **extra)
+    return paths
+
+
+def test_one_rule_set_per_table(tmp_path):
+    rules_runs(tmp_path, [PLANAR_RULES, dict(reversed(PLANAR_RULES.items()))])
+    # not in this table: another env, a failed run, both under other rules
+    write_run(tmp_path, "rce", 0, 0, (1.0,) * 4, env="pendulum", rules=OTHER_RULES)
+    write_run(tmp_path, "oracle", 0, 0, (None,) * 4, status="failed", rules=OTHER_RULES)
+    built = build(SPEC, tmp_path)
+    assert set(built.summary["rules"]) == {PLANAR_LABEL}
+    assert f"Rules: {PLANAR_LABEL}." in built.markdown
+    assert set(collect(tmp_path)["rules"]) == {PLANAR_LABEL, OTHER_LABEL}
+
+
+@pytest.mark.parametrize("second", [OTHER_RULES, None], ids=["two-rule-sets", "legacy-and-new"])
+def test_runs_of_two_rule_sets_are_an_error_that_names_them(tmp_path, capsys, second):
+    paths = rules_runs(tmp_path, [PLANAR_RULES, PLANAR_RULES, second])
+    second_label = LEGACY_RULES if second is None else OTHER_LABEL
+    with pytest.raises(MixedRulesError) as err:
+        build(SPEC, tmp_path)
+    message = str(err.value)
+    assert f"[{PLANAR_LABEL}] 4 runs" in message and f"[{second_label}] 2 runs" in message
+    for seed in (0, 2):
+        assert str(paths["rce", seed]) in message and str(paths["e2c", seed]) in message
+    assert not (tmp_path / "tables").exists() and not (tmp_path / "runs.csv").exists()
+    code, out, err = rce_bench(capsys, "table", "table1", f"results_dir={tmp_path}")
+    assert code == 2 and second_label in err and str(paths["rce", 2]) in err
+    assert len(err.strip().splitlines()) == 1
+
+
+def test_table_command_ci_option(tmp_path, capsys):
+    for seed, plan in enumerate((10.0, 12.0, 11.0)):
+        write_run(tmp_path, "rce", 0, seed, (1.0, 2.0, plan, 1.0))
+    low, high = scipy_bootstrap([10.0, 12.0, 11.0])
+    code, out, err = rce_bench(capsys, "table", "table1", "--ci", f"results_dir={tmp_path}")
+    assert code == 0, err
+    assert f"11.0 ± 1.0 [{low:.1f}, {high:.1f}]" in out and "100% [29, 100]" in out   # 3 of 3
+    code, out, err = rce_bench(capsys, "table", "table1", f"results_dir={tmp_path}")
+    assert code == 0 and "| 11.0 ± 1.0 |" in out and "[29, 100]" not in out
+    code, out, err = rce_bench(capsys, "table", "table1", "--cis", f"results_dir={tmp_path}")
+    assert code == 2 and "unknown option '--cis' of rce-bench table; valid: --ci" in err
