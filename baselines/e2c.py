@@ -51,13 +51,13 @@ class E2C(LatentModel):
         x, u, x_next = batch["x"], batch["u"], batch["x_next"]
         (mu0, mu1), (logvar0, logvar1) = self.encode_pair(x, x_next)
         z0 = reparameterize(mu0, logvar0)                               # [B, n_z]
-        v, r, B, o = self.transition(z0)
+        v, r, B, o = self.forward_net(self.transition, z0)
         A = rank_one_matrix(v, r)                                       # [B, n_z, n_z]
         Bu_o = (B @ u[..., None]).squeeze(-1) + o
         z_hat = (A @ z0[..., None]).squeeze(-1) + Bu_o                  # sample of N(A mu + Bu + o, C)
         mean_hat = (A @ mu0[..., None]).squeeze(-1) + Bu_o
 
-        logits_now, logits_next = self.decoder(torch.cat([z0, z_hat])).chunk(2)  # one call, 2B rows
+        logits_now, logits_next = self.decode(torch.cat([z0, z_hat])).chunk(2)  # one call, 2B rows
         bce_now = bce_with_logits_sum(logits_now, x)
         bce_next = bce_with_logits_sum(logits_next, x_next)
         kl_prior = kl_diag_std_normal(mu0, logvar0)
@@ -69,5 +69,5 @@ class E2C(LatentModel):
 
     def linearize(self, z: Tensor, u: Tensor) -> tuple[Tensor, Tensor, Tensor]:
         """A(z), B(z), o(z) evaluated at z (E2C's transition does not depend on u)."""
-        v, r, B, o = self.transition(z)
+        v, r, B, o = self.forward_net(self.transition, z)
         return rank_one_matrix(v, r), B, o

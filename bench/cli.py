@@ -140,12 +140,24 @@ def cmd_run(args: list[str]) -> int:
 
     try:
         validate(cfg)
+        check_hardware(cfg)
         print(run_plan_line(cfg), flush=True)
         done = execute_all(cfg)
     except (ConfigError, UnknownNameError, OSError, ValueError) as err:
         raise UsageError(str(err)) from None
     print(summary_lines(done, cfg), flush=True)
     return 0 if all(m["status"] == "ok" for m in done) else 1
+
+
+def check_hardware(cfg) -> None:
+    """The local run's early check of its device and precision (HardwareError: exit 2); sweeps
+    leave it to the machine each run executes on."""
+    from bench.hardware import resolve_device, resolve_precision
+    from bench.models import MODELS
+
+    device = resolve_device(cfg.device)
+    if MODELS.get(cfg.model.name).learned:
+        resolve_precision(cfg.precision, device)
 
 
 def summary_lines(done: list[dict], cfg) -> str:

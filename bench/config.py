@@ -1,7 +1,8 @@
 """Typed config schemas (registered in Hydra's ConfigStore) and the checks run before any work.
 
 The YAML files under conf/ are validated against these dataclasses, so a typo or a wrong type
-fails at start. `validate` adds the checks a type cannot express (ranges, devices).
+fails at start. `validate` adds the checks a type cannot express (ranges, choices); whether the machine has the
+device and precision asked for is bench.hardware's, checked where the run executes.
 """
 from __future__ import annotations
 
@@ -134,6 +135,7 @@ class Config:
     noise: float = 0.0                     # process-noise level (the paper's Sigma column)
     seed: int = 0
     device: str = "cpu"                    # cpu | cuda | auto
+    precision: str = "fp32"                # fp32 | bf16 | auto (bf16 where the device has fast bf16)
     threads: int = 0                       # torch threads; 0: all cores
     results_dir: str = "results"
     progress: bool = True                  # progress bars on a terminal
@@ -175,6 +177,7 @@ _SCHEMAS = {c.__name__: c for c in (NetConfig, TransitionConfig, BlurConfig, Env
                                     ProfileConfig, PlanConfig, TrainConfig, ExperimentConfig)}
 
 DEVICES = ("cpu", "cuda", "auto")
+PRECISIONS = ("fp32", "bf16", "auto")
 JACOBIANS = ("model", "autodiff")
 BAD_CHECKPOINT = ("error", "restart")
 
@@ -190,6 +193,7 @@ def validate(cfg) -> None:
            "a finite float >= 0 (the paper uses 0, 1, 2, 5)")
     _check(cfg.seed >= 0, "seed", cfg.seed, "an integer >= 0")
     _check(cfg.device in DEVICES, "device", cfg.device, " | ".join(DEVICES))
+    _check(cfg.precision in PRECISIONS, "precision", cfg.precision, " | ".join(PRECISIONS))
     _check(cfg.threads >= 0, "threads", cfg.threads, "an integer >= 0 (0: all cores)")
     _check(cfg.env.n_z >= 1, "env.n_z", cfg.env.n_z, "an integer >= 1")
     _check(cfg.profile.epochs >= 0, "profile.epochs", cfg.profile.epochs, "an integer >= 0")
@@ -216,11 +220,6 @@ def validate(cfg) -> None:
     _check(cfg.bad_checkpoint in BAD_CHECKPOINT, "bad_checkpoint", cfg.bad_checkpoint,
            " | ".join(BAD_CHECKPOINT))
     _check(cfg.plan.jacobian in JACOBIANS, "plan.jacobian", cfg.plan.jacobian, " | ".join(JACOBIANS))
-    if cfg.device == "cuda":
-        import torch
-
-        _check(torch.cuda.is_available(), "device", cfg.device,
-               "cpu or auto (no CUDA GPU is visible to torch on this machine)")
 
 
 @dataclass(frozen=True)

@@ -24,7 +24,8 @@ from torch import Tensor, nn
 from torch.func import functional_call, stack_module_state, vmap
 
 from bench.data import Dataset, as_float_images
-from bench.train import BlurCurriculum, TrainingDiverged, TrainProgress, TrainResult, make_optimizer
+from bench.train import (BlurCurriculum, TrainingDiverged, TrainProgress, TrainResult,
+                         make_optimizer, mixed_precision)
 from rce.latent import LatentModel
 
 log = logging.getLogger(__name__)
@@ -100,8 +101,8 @@ def train_parallel(models: Sequence[LatentModel], datasets: Sequence[Dataset],
                    generators: Sequence[torch.Generator], *, epochs: int, batch_size: int,
                    lr: float, weight_decay: float, device: torch.device, progress: bool = True,
                    checkpoint_every: int = 0, save_state: Callable[[dict], None] | None = None,
-                   resume: dict | None = None,
-                   curriculum: BlurCurriculum = BlurCurriculum()) -> list[TrainResult | TrainingDiverged]:
+                   resume: dict | None = None, curriculum: BlurCurriculum = BlurCurriculum(),
+                   precision: str = "fp32") -> list[TrainResult | TrainingDiverged]:
     """Train models[i] on datasets[i] in the order drawn from generators[i], all at once.
 
     Returns one entry per seed: its TrainResult (history, seconds, final_state in the sequential
@@ -141,40 +142,45 @@ def train_parallel(models: Sequence[LatentModel], datasets: Sequence[Dataset],
     start = time.perf_counter() - elapsed_before
     meter = TrainProgress(f"train x{n_seeds} seeds", epochs, math.ceil(n / batch_size),
                           first_epoch, progress)
-    for epoch in range(first_epoch, epochs):
-        stack.begin_epoch(epoch, epochs)
-        order = torch.stack([torch.randperm(n, generator=g) for g in generators]).to(device)
-        sums: dict[str, Tensor] = {}
-        n_batches = 0
-        for lo in range(0, n, batch_size):
-            idx = order[:, lo : lo + batch_size]                 # [S, B]
-            batch = {"x": as_float_images(x[seed_axis, idx]), "u": u[seed_axis, idx],
-                     "x_next": as_float_images(x_next[seed_axis, idx])}
-            loss, terms = stack.step(curriculum.apply(batch, epoch))   # [S], {name: [S]}
-            for k, v in {"loss": loss, **terms}.items():
-                sums[k] = sums.get(k, 0.0) + v.detach()
-            n_batches += 1
-            meter.batch(epoch, lambda: float(sums["loss"].mean()) / n_batches)
-        seconds = time.perf_counter() - start
-        means = {k: (v / n_batches).tolist() for k, v in sums.items()}   # one host sync per epoch
-        for i in range(n_seeds):
-            if i in diverged:
-                continue
-            row = {k: float(v[i]) for k, v in means.items()}
-            if not all(math.isfinite(v) for v in row.values()):
-                diverged[i] = TrainingDiverged(epoch, histories[i][-1] if histories[i] else None,
-                                               histories[i])
-                log.warning("seed %d of %d: loss not finite at epoch %d", i, n_seeds, epoch)
-                continue
-            histories[i].append({"epoch": epoch, **row, "seconds": seconds})
-        if len(diverged) == n_seeds:
-            break
-        live = [h[-1]["loss"] for i, h in enumerate(histories) if i not in diverged and h]
-        if live:
-            meter.epoch_end(epoch, sum(live) / len(live))
-        if save_state is not None and checkpoint_every > 0 and (epoch + 1) % checkpoint_every == 0:
-            save_state(_group_state(params, opt, generators, histories, epoch + 1, seconds))
-    meter.close()
+    try:
+        with mixed_precision(stack.base.model, precision):
+            for epoch in range(first_epoch, epochs):
+                stack.begin_epoch(epoch, epochs)
+                order = torch.stack([torch.randperm(n, generator=g) for g in generators]).to(device)
+                sums: dict[str, Tensor] = {}
+                n_batches = 0
+                for lo in range(0, n, batch_size):
+                    idx = order[:, lo : lo + batch_size]                 # [S, B]
+                    batch = {"x": as_float_images(x[seed_axis, idx]), "u": u[seed_axis, idx],
+                             "x_next": as_float_images(x_next[seed_axis, idx])}
+                    loss, terms = stack.step(curriculum.apply(batch, epoch))   # [S], {name: [S]}
+                    for k, v in {"loss": loss, **terms}.items():
+                        sums[k] = sums.get(k, 0.0) + v.detach()
+                    n_batches += 1
+                    meter.batch(epoch, lambda: float(sums["loss"].mean()) / n_batches)
+                seconds = time.perf_counter() - start
+                means = {k: (v / n_batches).tolist() for k, v in sums.items()}  # one host sync/epoch
+                for i in range(n_seeds):
+                    if i in diverged:
+                        continue
+                    row = {k: float(v[i]) for k, v in means.items()}
+                    if not all(math.isfinite(v) for v in row.values()):
+                        diverged[i] = TrainingDiverged(epoch, histories[i][-1] if histories[i] else None,
+                                                       histories[i])
+                        log.warning("seed %d of %d: loss not finite at epoch %d", i, n_seeds, epoch)
+                        continue
+                    histories[i].append({"epoch": epoch, **row, "seconds": seconds})
+                if len(diverged) == n_seeds:
+                    break
+                live = [h[-1]["loss"] for i, h in enumerate(histories) if i not in diverged and h]
+                if live:
+                    meter.epoch_end(epoch, sum(live) / len(live))
+                if (save_state is not None and checkpoint_every > 0
+                        and (epoch + 1) % checkpoint_every == 0):
+                    save_state(_group_state(params, opt, generators, histories, epoch + 1,
+                                            seconds))
+    finally:
+        meter.close()
     seconds = time.perf_counter() - start
     results: list[TrainResult | TrainingDiverged] = []
     with torch.no_grad():

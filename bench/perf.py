@@ -2,14 +2,16 @@
 
     rce-bench perf [parts=peak,train,parallel,plan,data,e2e] [env=planar,pendulum,cartpole,arm]
                    [device=cpu] [threads=N] [batch=128] [seconds=2] [seeds=5] [e2e=quick,paper]
-                   [out=results/bench]
+                   [precision=fp32,bf16] [out=results/bench]
 
 Writes results/bench/<host>-<date>.json and prints a short table. Parts:
-- peak: the dense fp32 matmul peak (2048 x 2048, same threads), so that training is quoted as a
-  fraction of what the machine can do, not an absolute time;
+- peak: the dense matmul peak (2048 x 2048, same threads) of each precision (fp32, and bf16 where
+  the device has fast bf16), so that training is quoted as a fraction of what the machine can do
+  in the precision it trains in, not an absolute time;
 - train: samples/s of one optimizer step (forward + backward + fused Adam: bench.train.train_step,
   the trainer's own step) of RCE and E2C at the paper's architecture, at `batch` and at the paper
-  profile's batch size; FLOPs per sample counted by torch's FlopCounterMode from the matmul and
+  profile's batch size, in each precision (bf16: the trainer's autocast, bench.train.
+  mixed_precision); FLOPs per sample counted by torch's FlopCounterMode from the matmul and
   conv shapes of one forward + backward (the optimizer's elementwise work is not counted);
 - parallel: 5 seeds in one process (bench.parallel.SeedStack, the vmapped step train.parallel_seeds
   runs) against the same 5 seeds one after another, at the paper profile's batch size;
@@ -19,8 +21,12 @@ Writes results/bench/<host>-<date>.json and prints a short table. Parts:
   depend on what the model learned), and the oracle on the true dynamics; per MPC step too;
 - data: dataset generation (MuJoCo rendering included): frames rendered per second, seconds per
   1000 samples;
-- e2e: wall time of `rce-bench run model=rce env=planar` at profile quick and paper (subprocesses,
-  so start-up, data, training, evaluation, planning and the recording are all in it).
+- e2e: wall time of `rce-bench run model=rce env=planar` at profile quick and paper, in each
+  precision (subprocesses, so start-up, data, training, evaluation, planning and the recording
+  are all in it).
+
+The report ends with the performance targets (TARGETS), each met or missed with the measured or
+estimated value it rests on; a target whose part was not measured is "not measured".
 """
 from __future__ import annotations
 
@@ -38,9 +44,10 @@ from pathlib import Path
 
 PARTS = ("peak", "train", "parallel", "plan", "data", "e2e")
 ENVS = ("planar", "pendulum", "cartpole", "arm")
+PRECISIONS = ("fp32", "bf16")
 OPTIONS = {"parts": ",".join(PARTS), "env": ",".join(ENVS), "device": "cpu", "threads": "0",
            "batch": "128", "seconds": "2", "out": "results/bench", "seeds": "5",
-           "e2e": "quick,paper"}
+           "e2e": "quick,paper", "precision": "fp32,bf16"}
 
 
 class PerfError(ValueError):
@@ -55,7 +62,8 @@ def parse(args: list[str]) -> dict:
             raise PerfError(f"unknown option {arg!r}; valid: "
                             + ", ".join(f"{k}=... (default {v})" for k, v in OPTIONS.items()))
         opts[key] = value
-    for key, valid in (("parts", PARTS), ("env", ENVS), ("e2e", ("smoke", "quick", "paper"))):
+    for key, valid in (("parts", PARTS), ("env", ENVS), ("e2e", ("smoke", "quick", "paper")),
+                       ("precision", PRECISIONS)):
         chosen = [v for v in opts[key].split(",") if v]
         bad = [v for v in chosen if v not in valid]
         if bad or not chosen:
@@ -112,12 +120,13 @@ def timed(fn, device, seconds: float, min_calls: int = 3, warmup: int = 2) -> tu
     return best, calls
 
 
-def matmul_peak(device, seconds: float, n: int = 2048) -> dict:
+def matmul_peak(device, seconds: float, n: int = 2048, precision: str = "fp32") -> dict:
     import torch
 
-    a, b = (torch.randn(n, n, device=device) for _ in range(2))
+    dtype = torch.bfloat16 if precision == "bf16" else torch.float32
+    a, b = (torch.randn(n, n, device=device, dtype=dtype) for _ in range(2))
     per_call, calls = timed(lambda: a @ b, device, seconds)
-    return {"n": n, "gflops": 2 * n**3 / per_call / 1e9, "calls": calls}
+    return {"n": n, "precision": precision, "gflops": 2 * n**3 / per_call / 1e9, "calls": calls}
 
 
 def _random_data(domain, n: int, device):
@@ -148,11 +157,12 @@ def _domain_and_model(env: str, model: str, device, profile: str = "paper"):
 
 # --- parts ---------------------------------------------------------------------------------------
 
-def bench_train(env: str, model_name: str, batch: int, device, seconds: float) -> dict:
+def bench_train(env: str, model_name: str, batch: int, device, seconds: float,
+                precision: str = "fp32") -> dict:
     import torch
     from torch.utils.flop_counter import FlopCounterMode
 
-    from bench.train import make_optimizer, train_step
+    from bench.train import make_optimizer, mixed_precision, train_step
 
     cfg, domain, model = _domain_and_model(env, model_name, device)
     data = _random_data(domain, max(4 * batch, 256), device)
@@ -166,8 +176,10 @@ def bench_train(env: str, model_name: str, batch: int, device, seconds: float) -
         loss.backward()
     flops = counter.get_total_flops() / batch
     cycle = itertools.cycle(batches)
-    per_step, steps = timed(lambda: train_step(model.loss, opt, next(cycle)), device, seconds)
-    return {"env": env, "model": model_name, "batch": batch, "step_ms": per_step * 1e3,
+    with mixed_precision(model, precision):
+        per_step, steps = timed(lambda: train_step(model.loss, opt, next(cycle)), device, seconds)
+    return {"env": env, "model": model_name, "batch": batch, "precision": precision,
+            "step_ms": per_step * 1e3,
             "samples_per_s": batch / per_step, "mflop_per_sample": flops / 1e6,
             "gflops": flops * batch / per_step / 1e9, "steps": steps}
 
@@ -243,11 +255,11 @@ def bench_data(env: str, n: int) -> dict:
             "frames_per_s": sum(frames) / seconds, "seconds_per_1000": seconds * 1000 / n}
 
 
-def bench_e2e(profile: str, device: str, threads: int) -> dict:
+def bench_e2e(profile: str, device: str, threads: int, precision: str = "fp32") -> dict:
     with tempfile.TemporaryDirectory(prefix="rce-perf-") as tmp:
         cmd = [sys.executable, "-m", "bench.cli", "run", "model=rce", "env=planar",
                f"profile={profile}", f"results_dir={tmp}", "progress=false", f"device={device}",
-               f"threads={threads}"]
+               f"threads={threads}", f"precision={precision}"]
         t0 = time.perf_counter()
         out = subprocess.run(cmd, capture_output=True, text=True)
         seconds = time.perf_counter() - t0
@@ -255,7 +267,8 @@ def bench_e2e(profile: str, device: str, threads: int) -> dict:
         path = Path(tmp) / "runs" / "planar" / "rce" / "noise=0" / "seed=0" / "metrics.json"
         if path.exists():
             metrics = json.loads(path.read_text())
-    return {"profile": profile, "wall_seconds": seconds, "returncode": out.returncode,
+    return {"profile": profile, "precision": precision, "wall_seconds": seconds,
+            "returncode": out.returncode,
             **{k: metrics.get(k) for k in ("train_seconds", "plan_seconds", "data_seconds",
                                            "success", "recon_loss")},
             **({"error": out.stderr[-500:]} if out.returncode else {})}
@@ -280,23 +293,30 @@ def run(opts: dict, stream=None) -> dict:
         report["gpu"] = torch.cuda.get_device_name()
     say = lambda line: print(line, file=stream, flush=True)  # noqa: E731
     parts, envs, secs = opts["parts"], opts["env"], opts["seconds"]
-    peak = None
+    precisions = precisions_here(opts["precision"], device, say)
     if "peak" in parts or "train" in parts:
-        report["peak"] = matmul_peak(device, secs)
-        peak = report["peak"]["gflops"]
-        say(f"matmul peak (fp32, {threads} threads): {peak:.0f} GFLOP/s")
+        report["peak"] = {}
+        for precision in precisions:
+            report["peak"][precision] = matmul_peak(device, secs, precision=precision)
+            say(f"matmul peak ({precision}, {threads} threads): "
+                f"{report['peak'][precision]['gflops']:.0f} GFLOP/s")
     if "train" in parts:
         report["train"] = []
         for env in envs:
             cfg = _cfg([f"env={env}", "profile=paper"])
-            for batch in dict.fromkeys([opts["batch"], int(cfg.profile.batch_size)]):
+            batches = [opts["batch"], int(cfg.profile.batch_size),
+                       int(_cfg([f"env={env}", "profile=quick"]).profile.batch_size)]
+            for batch in dict.fromkeys(batches):
                 for model in ("rce", "e2c"):
-                    r = bench_train(env, model, batch, device, secs)
-                    r["fraction_of_peak"] = r["gflops"] / peak
-                    report["train"].append(r)
-                    say(f"train {env:8s} {model} batch {batch:3d}: {r['samples_per_s']:8.0f} samples/s, "
-                        f"{r['mflop_per_sample']:7.1f} MFLOP/sample, {r['gflops']:6.1f} GFLOP/s "
-                        f"= {100 * r['fraction_of_peak']:4.1f}% of peak ({r['step_ms']:.1f} ms/step)")
+                    for precision in precisions:
+                        r = bench_train(env, model, batch, device, secs, precision)
+                        r["fraction_of_peak"] = r["gflops"] / report["peak"][precision]["gflops"]
+                        report["train"].append(r)
+                        say(f"train {env:8s} {model} batch {batch:3d} {precision}: "
+                            f"{r['samples_per_s']:8.0f} samples/s, {r['mflop_per_sample']:7.1f} "
+                            f"MFLOP/sample, {r['gflops']:6.1f} GFLOP/s = "
+                            f"{100 * r['fraction_of_peak']:4.1f}% of the {precision} peak "
+                            f"({r['step_ms']:.1f} ms/step)")
     if "parallel" in parts:
         report["parallel"] = []
         for env in [e for e in envs if e in ("planar", "pendulum")] or envs[:1]:
@@ -327,11 +347,12 @@ def run(opts: dict, stream=None) -> dict:
                 f"{r['seconds_per_1000']:.2f} s per 1000 samples")
     if "e2e" in parts:
         report["e2e"] = []
-        for profile in opts["e2e"]:
-            say(f"e2e planar rce profile={profile}: running (the paper profile takes a while) ...")
-            r = bench_e2e(profile, opts["device"], threads)
+        for profile, precision in itertools.product(opts["e2e"], precisions):
+            say(f"e2e planar rce profile={profile} {precision}: running (the paper profile takes "
+                f"a while) ...")
+            r = bench_e2e(profile, opts["device"], threads, precision)
             report["e2e"].append(r)
-            say(f"e2e planar rce profile={profile}: {r['wall_seconds']:.0f} s wall "
+            say(f"e2e planar rce profile={profile} {precision}: {r['wall_seconds']:.0f} s wall "
                 f"(train {r['train_seconds'] or 0:.0f} s, plan {r['plan_seconds'] or 0:.1f} s)"
                 + (f" FAILED: {r.get('error')}" if r["returncode"] else ""))
     out_dir = Path(opts["out"])
@@ -340,9 +361,88 @@ def run(opts: dict, stream=None) -> dict:
     from bench.io import atomic_write_json
 
     report = merged(path, report)
+    report["targets"] = targets(report)
+    for t in report["targets"]:
+        say(f"target {t['target']}: {t['verdict']} ({t['value']})")
     atomic_write_json(path, report)
     say(f"-> {path}")
     return report
+
+
+def fast_bf16_here(device: str = "cpu") -> bool:
+    from bench.hardware import fast_bf16
+    import torch
+
+    return fast_bf16(torch.device(device))[0]
+
+
+def precisions_here(asked: list[str], device, say) -> list[str]:
+    """The asked precisions the device can measure: bf16 only where it has fast bf16."""
+    from bench.hardware import fast_bf16
+
+    ok, why = fast_bf16(device)
+    if "bf16" in asked and not ok:
+        say(f"bf16 not measured: {why}")
+        return [p for p in asked if p != "bf16"] or ["fp32"]
+    return list(asked)
+
+
+# (name, what is compared, limit): issue 15's targets on 2 threads of this machine kind
+TARGETS = (
+    ("cartpole quick learned run <= 45 min", "cartpole", 45 * 60),
+    ("arm quick learned run <= 5 h", "arm", 5 * 3600),
+    ("planar quick learned run <= 60 s wall", "planar e2e", 60),
+    ("conv-domain training >= 40% of the bf16 peak at batch 32", "conv", 0.40),
+    ("MLP-domain training >= 25% of the bf16 peak at batch 32", "mlp", 0.25),
+    ("planar iLQR episode (quick) <= 0.5 s", "plan", 0.5),
+)
+
+
+def targets(report: dict) -> list[dict]:
+    """Each target, met or missed, with the value it rests on. A quick run's training time is
+    estimated from the fastest measured step at the quick profile's batch (RCE, the best
+    precision) times its samples and epochs; planning, data and start-up come on top."""
+    out = []
+    train = report.get("train") or []
+
+    def best(env: str, batch: int) -> dict | None:
+        rows = [r for r in train if r["env"] == env and r["batch"] == batch and r["model"] == "rce"]
+        return max(rows, key=lambda r: r["samples_per_s"], default=None)
+
+    for name, what, limit in TARGETS:
+        value, met = "not measured", None
+        if what in ("cartpole", "arm"):
+            quick = _cfg([f"env={what}", "profile=quick"])
+            row = best(what, int(quick.profile.batch_size))
+            if row:
+                n = quick.profile.n_train if quick.profile.n_train is not None else quick.env.n_train
+                seconds = int(n) * int(quick.profile.epochs) / row["samples_per_s"]
+                met = seconds <= limit
+                value = (f"training alone about {seconds / 3600:.1f} h: {row['samples_per_s']:.0f} "
+                         f"samples/s ({row['precision']}, batch {row['batch']}) x {n} samples x "
+                         f"{quick.profile.epochs} epochs")
+        elif what == "planar e2e":
+            rows = [r for r in report.get("e2e") or [] if r["profile"] == "quick" and not r["returncode"]]
+            if rows:
+                row = min(rows, key=lambda r: r["wall_seconds"])
+                met, value = row["wall_seconds"] <= limit, f"{row['wall_seconds']:.0f} s ({row.get('precision', 'fp32')})"
+        elif what in ("conv", "mlp"):
+            envs = ("cartpole", "arm") if what == "conv" else ("planar", "pendulum")
+            rows = [r for r in train if r["env"] in envs and r["batch"] == 32
+                    and r.get("precision") == "bf16"]
+            if rows:
+                worst = min(rows, key=lambda r: r["fraction_of_peak"])
+                met = all(r["fraction_of_peak"] >= limit for r in rows)
+                value = ", ".join(f"{r['env']} {r['model']} {100 * r['fraction_of_peak']:.0f}%"
+                                  for r in rows) + f" (lowest: {worst['env']} {worst['model']})"
+        elif what == "plan":
+            rows = [r for r in report.get("plan") or [] if r["env"] == "planar"
+                    and r["model"] == "rce" and r["profile"] == "quick" and r["episodes"] == 1]
+            if rows:
+                met, value = rows[0]["seconds"] <= limit, f"{rows[0]['seconds']:.2f} s"
+        out.append({"target": name, "met": met, "value": value,
+                    "verdict": {True: "met", False: "missed", None: "not measured"}[met]})
+    return out
 
 
 def merged(path: Path, report: dict) -> dict:
@@ -352,7 +452,8 @@ def merged(path: Path, report: dict) -> dict:
         if part in report:
             report.setdefault("measured_with", {})[part] = {
                 "threads": report["threads"], "date": report["date"],
-                **{k: report["options"][k] for k in ("device", "seconds", "batch", "seeds")}}
+                **{k: report["options"].get(k) for k in ("device", "seconds", "batch", "seeds",
+                                                         "precision")}}
     try:
         old = json.loads(path.read_text())
     except (OSError, ValueError):

@@ -27,6 +27,7 @@ from bench.config import derived_sizes, noise_label, validate
 from bench.data import load_or_generate
 from bench.domains import build_domain
 from bench.eigenmap import eigenmap, fit_encoder_to
+from bench.hardware import HardwareError, resolve_device, resolve_precision
 from bench.episodes import run_episodes
 from bench.evaluate import latent_means, linear_r2, prediction_losses
 from bench.io import atomic_write, atomic_write_json, atomic_write_text, check_writable
@@ -45,12 +46,6 @@ METRIC_KEYS = ("recon_loss", "pred_loss", "plan_loss", "success", "reached", "fi
 def run_dir(cfg) -> Path:
     return (Path(cfg.results_dir) / "runs" / cfg.env.name / cfg.model.name
             / f"noise={noise_label(cfg.noise)}" / f"seed={cfg.seed}")
-
-
-def resolve_device(name: str) -> torch.device:
-    if name == "auto":
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    return torch.device(name)
 
 
 # every distribution that can change a run's numbers or its files (metrics.json "versions")
@@ -168,7 +163,8 @@ def training_options(cfg) -> dict:
     p = cfg.profile
     return {"epochs": p.epochs, "batch_size": p.batch_size, "lr": p.lr,
             "weight_decay": p.weight_decay, "progress": cfg.progress,
-            "checkpoint_every": cfg.checkpoint_every, "curriculum": curriculum(cfg)}
+            "checkpoint_every": cfg.checkpoint_every, "curriculum": curriculum(cfg),
+            "precision": cfg.precision}
 
 
 def execute_seeds(cfg) -> list[dict]:
@@ -252,27 +248,37 @@ def _group_resume(ckpt: Path, todo: list[_Run]) -> dict | None:
 def _begin(cfg) -> _Run | dict:
     """Checks, the skip of a finished run (its metrics), else the run's stage and model."""
     final = preflight(cfg)
+    entry = MODELS.get(cfg.model.name)
+    try:
+        device = resolve_device(cfg.device)
+        # part of the run's identity, so resolved first; the planners that learn nothing have
+        # no network to run in bf16
+        cfg.precision, note = (resolve_precision(cfg.precision, device) if entry.learned
+                               else ("fp32", ""))
+    except HardwareError as err:   # a sweep job on a node without the device: a failed run
+        return _unavailable(cfg, final, err)
+    if note:
+        log.info("%s", note)
     if (final / "metrics.json").exists() and not cfg.overwrite:
         metrics = json.loads((final / "metrics.json").read_text())
         if metrics.get("status") == "ok":
             if _results_key(OmegaConf.load(final / "config.yaml")) != _results_key(cfg):
                 raise ValueError(
                     f"{final} holds a finished run made with another config (profile "
-                    f"{metrics.get('profile')!r}, this one {cfg.profile.name!r}); pass "
-                    f"overwrite=true to replace it, or results_dir=PATH to keep both")
+                    f"{metrics.get('profile')!r}, precision {metrics.get('precision', 'fp32')!r}; "
+                    f"this one {cfg.profile.name!r}, {cfg.precision!r}); pass overwrite=true to "
+                    f"replace it, or results_dir=PATH to keep both")
             log.info("already done: %s (overwrite=true to redo)", final)
             return metrics
     torch.set_num_threads(cfg.threads or os.cpu_count() or 1)
     torch.manual_seed(cfg.seed)
-    device = resolve_device(cfg.device)
     sizes = derived_sizes(cfg)
     domain = build_domain(cfg.env.name, OmegaConf.to_container(cfg.env.physics), cfg.noise)
-    entry = MODELS.get(cfg.model.name)
     metrics: dict = {"model": cfg.model.name, "env": cfg.env.name, "noise": float(cfg.noise),
                      "seed": int(cfg.seed), "profile": cfg.profile.name, "status": "ok",
                      "reason": None, "rules": domain.rules(), **{k: None for k in METRIC_KEYS},
                      "train_seconds": 0.0, "plan_seconds": 0.0, "data_seconds": 0.0,
-                     "versions": versions(), "sizes": sizes.__dict__,
+                     "versions": versions(), "sizes": sizes.__dict__, "precision": cfg.precision,
                      "parallel_seeds": int(cfg.train.parallel_seeds) if entry.learned else 1}
     model = build_model(cfg, domain, device)   # raises on bad model.params: before any write
     stage = final.with_name(final.name + ".partial")
@@ -284,6 +290,24 @@ def _begin(cfg) -> _Run | dict:
     return _Run(cfg=cfg, final=final, stage=stage, domain=domain, entry=entry, model=model,
                 generator=torch.Generator().manual_seed(cfg.seed), device=device, sizes=sizes,
                 metrics=metrics, resume=resume)
+
+
+def _unavailable(cfg, final: Path, err: HardwareError) -> dict:
+    """A run whose device or precision this machine lacks: failed, with the reason, in its
+    folder (where a sweep's tables count it), before any work. A finished run there is kept."""
+    done = final / "metrics.json"
+    if done.exists() and json.loads(done.read_text()).get("status") == "ok":
+        log.warning("%s: %s; its finished run is kept", final, err)
+        return json.loads(done.read_text())
+    metrics = {"model": cfg.model.name, "env": cfg.env.name, "noise": float(cfg.noise),
+               "seed": int(cfg.seed), "profile": cfg.profile.name, "status": "failed",
+               "reason": str(err), **{k: None for k in METRIC_KEYS}, "train_seconds": 0.0,
+               "plan_seconds": 0.0, "data_seconds": 0.0, "versions": versions()}
+    final.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(final / "config.yaml", OmegaConf.to_yaml(cfg, resolve=True))
+    atomic_write_json(final / "metrics.json", metrics)
+    log.error("%s: %s", final, err)
+    return metrics
 
 
 def _load_data(run: _Run):
@@ -383,9 +407,11 @@ def load_checkpoint(path: Path) -> dict:
 
 
 def _results_key(cfg) -> str:
-    """The part of the config that determines a run's results (not threads, progress, ...)."""
+    """The part of the config that determines a run's results (not threads, progress, ...),
+    the resolved precision included (a run from before precision existed was fp32)."""
     return OmegaConf.to_yaml(OmegaConf.masked_copy(cfg, ["model", "env", "profile", "plan",
-                                                         "noise", "seed"]), resolve=True)
+                                                         "noise", "seed"]), resolve=True) + \
+        f"precision: {cfg.get('precision', 'fp32')}\n"
 
 
 def _resume_state(stage: Path, cfg) -> dict | None:

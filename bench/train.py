@@ -6,6 +6,7 @@ import io
 import logging
 import math
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -148,14 +149,17 @@ def train(model: LatentModel, data: Dataset, *, epochs: int, batch_size: int, lr
           weight_decay: float, device: torch.device, generator: torch.Generator,
           progress: bool = True, checkpoint_every: int = 0,
           save_state: Callable[[dict], None] | None = None,
-          resume: dict | None = None, curriculum: BlurCurriculum = BlurCurriculum()) -> TrainResult:
+          resume: dict | None = None, curriculum: BlurCurriculum = BlurCurriculum(),
+          precision: str = "fp32") -> TrainResult:
     """Adam on the mean loss over shuffled mini-batches; returns per-epoch mean loss terms.
 
     Every `checkpoint_every` epochs (0: never) `save_state` gets the full training state: model,
     optimizer, the data-order generator's and torch's global RNG states (the reparameterization
     noise), the history and the elapsed time. Passing that state back as `resume` continues the
     run exactly where it stopped: on the CPU the result is bit-identical to an uninterrupted run.
-    `curriculum` blurs the training batches of the first epochs (BlurCurriculum).
+    `curriculum` blurs the training batches of the first epochs (BlurCurriculum). precision
+    bf16: the networks' matmuls and convolutions in bf16 under autocast, everything else fp32
+    (rce.latent.LatentModel.forward_net); the model leaves in fp32 for evaluation and planning.
     """
     opt = make_optimizer(model.parameters(), lr=lr, weight_decay=weight_decay, device=device)
     data = data.resident(device)
@@ -173,6 +177,34 @@ def train(model: LatentModel, data: Dataset, *, epochs: int, batch_size: int, lr
     start = time.perf_counter() - elapsed_before
     model.train()
     meter = TrainProgress("train", epochs, math.ceil(n / batch_size), first_epoch, progress)
+    try:
+        with mixed_precision(model, precision):
+            _epochs(model, opt, data, generator, result, meter, epochs=epochs,
+                    first_epoch=first_epoch, batch_size=batch_size, device=device, start=start,
+                    checkpoint_every=checkpoint_every, save_state=save_state,
+                    curriculum=curriculum)
+    finally:
+        meter.close()
+    result.seconds = time.perf_counter() - start
+    result.final_state = training_state(model, opt, generator, result.history, epochs, result.seconds)
+    model.eval()
+    return result
+
+
+@contextmanager
+def mixed_precision(model: LatentModel, precision: str):
+    """The model's networks under autocast for the block (precision bf16), fp32 after it."""
+    model.autocast_dtype = torch.bfloat16 if precision == "bf16" else None
+    try:
+        yield
+    finally:
+        model.autocast_dtype = None
+
+
+def _epochs(model, opt, data, generator, result, meter, *, epochs, first_epoch, batch_size, device,
+            start, checkpoint_every, save_state, curriculum) -> None:
+    """The epochs first_epoch .. epochs-1 of `train`, appending to result.history."""
+    n = len(data)
     for epoch in range(first_epoch, epochs):
         model.begin_epoch(epoch, epochs)
         order = torch.randperm(n, generator=generator)
@@ -194,11 +226,6 @@ def train(model: LatentModel, data: Dataset, *, epochs: int, batch_size: int, lr
         meter.epoch_end(epoch, row["loss"])
         if save_state is not None and checkpoint_every > 0 and (epoch + 1) % checkpoint_every == 0:
             save_state(training_state(model, opt, generator, result.history, epoch + 1, row["seconds"]))
-    meter.close()
-    result.seconds = time.perf_counter() - start
-    result.final_state = training_state(model, opt, generator, result.history, epochs, result.seconds)
-    model.eval()
-    return result
 
 
 def make_optimizer(params, *, lr: float, weight_decay: float, device: torch.device) -> torch.optim.Adam:

@@ -11,6 +11,8 @@ defaults:
 noise: 0.0          # process-noise level (the paper's Sigma column): a float >= 0
 seed: 0
 device: cpu         # cpu | cuda | auto
+precision: fp32     # fp32 (the reference) | bf16 (mixed precision, SPEC section 3) | auto (bf16 where
+                    # the device has fast bf16: AMX-BF16 / AVX512-BF16 CPUs, CUDA sm80+; else fp32)
 threads: 0          # torch threads per run; 0: all cores
 results_dir: results
 progress: true

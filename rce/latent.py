@@ -12,10 +12,25 @@ class LatentModel(nn.Module):
 
     The trainer only calls `begin_epoch` and `loss`; evaluation calls `encode`, `decode` and
     `predict`; the planner only sees `linearize` / `step` (z' = A z + B u + c).
+
+    Mixed precision (SPEC section 3): while `autocast_dtype` is set (the trainer sets it for
+    precision=bf16 and resets it after), every network runs through `forward_net()`: its matmuls and
+    convolutions under torch.autocast in that dtype, its outputs cast back to float32, so the
+    loss terms, their reductions, KL terms, log-determinants and Sherman-Morrison stay float32,
+    as do the parameters and the optimizer state. Evaluation and planning run in float32.
     """
 
     n_z: int
     n_u: int
+    autocast_dtype: torch.dtype | None = None
+
+    def forward_net(self, module: nn.Module, *args: Tensor):
+        """module(*args): under autocast while autocast_dtype is set, outputs as float32."""
+        if self.autocast_dtype is None:
+            return module(*args)
+        with torch.autocast(device_type=args[0].device.type, dtype=self.autocast_dtype):
+            out = module(*args)
+        return tuple(o.float() for o in out) if isinstance(out, tuple) else out.float()
 
     def begin_epoch(self, epoch: int, n_epochs: int) -> None:
         """Hook for loss-weight schedules; most models have none."""
@@ -25,16 +40,16 @@ class LatentModel(nn.Module):
         raise NotImplementedError
 
     def encode(self, x: Tensor) -> tuple[Tensor, Tensor]:
-        return self.encoder(x)
+        return self.forward_net(self.encoder, x)
 
     def encode_pair(self, x: Tensor, x_next: Tensor) -> tuple[tuple[Tensor, Tensor], tuple[Tensor, Tensor]]:
         """q(z|x_t) and q(z|x_{t+1}) in one encoder call on the stacked batch (one matmul of
         2B rows per layer instead of two of B): ((mu_t, mu_next), (logvar_t, logvar_next))."""
-        mu, logvar = self.encoder(torch.cat([x, x_next]))
+        mu, logvar = self.forward_net(self.encoder, torch.cat([x, x_next]))
         return mu.chunk(2), logvar.chunk(2)
 
     def decode(self, z: Tensor) -> Tensor:
-        return self.decoder(z)
+        return self.forward_net(self.decoder, z)
 
     def linearize(self, z: Tensor, u: Tensor) -> tuple[Tensor, Tensor, Tensor]:
         """The model's local linear transition at (z, u): (A [N,n,n], B [N,n,m], c [N,n])."""

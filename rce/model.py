@@ -39,7 +39,7 @@ class BackwardEncoder(nn.Module):
         self.head = mlp([l1 + l2, l3, 2 * n_z])
 
     def forward(self, x: Tensor, z_next: Tensor) -> tuple[Tensor, Tensor]:
-        out = self.head(torch.cat([self.from_x(x), self.from_z(z_next)], dim=-1))
+        out = self.head(torch.cat([self.from_x(x), self.from_z(z_next)], dim=-1)).float()
         return out[:, : self.n_z], bounded_logvar(out[:, self.n_z :])
 
 
@@ -56,7 +56,8 @@ class LinearizationNet(nn.Module):
         self.net = mlp([n_z + n_u, l5, l6, linear_params_size(n_z, n_u)])
 
     def forward(self, z: Tensor, u: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor]:
-        w, r, B, c = split_linear_params(self.net(torch.cat([z, u], -1)), self.n_z, self.n_u)
+        out = self.net(torch.cat([z, u], -1)).float()     # softplus in fp32 under bf16 autocast
+        w, r, B, c = split_linear_params(out, self.n_z, self.n_u)
         return nn.functional.softplus(w), nn.functional.softplus(r), B, c
 
 
@@ -99,14 +100,14 @@ class RCE(LatentModel):
         (mu0, mu1), (logvar0, logvar1) = self.encode_pair(x, x_next)
         # mu0, logvar0: p(z_t|x_t) = q_phi(.|x_t); mu1, logvar1: q_phi(z_hat_{t+1}|x_{t+1})  [B, n_z]
         z_hat = reparameterize(mu1, logvar1)
-        mu_b, logvar_b = self.backward_encoder(x, z_hat)     # q_varphi(z_bar_t|x_t, z_hat)
+        mu_b, logvar_b = self.forward_net(self.backward_encoder, x, z_hat)   # q_varphi(z_bar_t|x_t, z_hat)
         z_bar = reparameterize(mu_b, logvar_b)
         u_bar = u + self.u_perturb_std * torch.randn_like(u)
-        w, r, B, c = self.linearization(z_bar, u_bar)
+        w, r, B, c = self.forward_net(self.linearization, z_bar, u_bar)
         v = z_hat - (B @ u[..., None]).squeeze(-1) - c       # [B, n_z]
         z_t = rank_one_apply(w, r, v)                        # M_t v, M_t = I + w r^T
 
-        recon = bce_with_logits_sum(self.decoder(z_hat), x_next)
+        recon = bce_with_logits_sum(self.decode(z_hat), x_next)
         kl = kl_diag(mu_b, logvar_b, mu0, logvar0)
         entropy = entropy_diag(logvar1)
         nll_z = -log_prob_diag(z_t, mu0, logvar0)
@@ -118,5 +119,5 @@ class RCE(LatentModel):
 
     def linearize(self, z: Tensor, u: Tensor) -> tuple[Tensor, Tensor, Tensor]:
         """A_t = M_t^-1 (Sherman-Morrison), B_t, c_t at the linearization point (z, u)."""
-        w, r, B, c = self.linearization(z, u)
+        w, r, B, c = self.forward_net(self.linearization, z, u)
         return rank_one_inverse(w, r), B, c

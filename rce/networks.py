@@ -42,7 +42,7 @@ class GaussianEncoder(nn.Module):
         self.n_z = n_z
 
     def forward(self, x: Tensor) -> tuple[Tensor, Tensor]:
-        out = self.body(x)
+        out = self.body(x).float()      # under bf16 autocast: the log-variance bound in fp32
         return out[:, : self.n_z], bounded_logvar(out[:, self.n_z :])
 
 

@@ -29,14 +29,26 @@ def test_report_has_every_measured_part(tmp_path):
     finally:
         torch.set_num_threads(previous)
     written = json.loads(next(tmp_path.glob("*.json")).read_text())
-    assert written["peak"]["gflops"] == pytest.approx(report["peak"]["gflops"])
-    assert written["peak"]["gflops"] > 0
-    trains = {(r["model"], r["batch"]): r for r in written["train"]}
-    assert set(trains) == {("rce", 16), ("e2c", 16), ("rce", 32), ("e2c", 32)}
-    for r in trains.values():
+    precisions = ["fp32", "bf16"] if perf.fast_bf16_here() else ["fp32"]
+    assert sorted(written["peak"]) == sorted(precisions)
+    for precision in precisions:
+        assert written["peak"][precision]["gflops"] == pytest.approx(
+            report["peak"][precision]["gflops"]) and written["peak"][precision]["gflops"] > 0
+    trains = {(r["model"], r["batch"], r["precision"]): r for r in written["train"]}
+    # batch=16, and the paper and quick profiles' batch sizes, per model and precision
+    batches = {16} | {int(perf._cfg(["env=planar", f"profile={name}"]).profile.batch_size)
+                      for name in ("paper", "quick")}
+    assert set(trains) == {(m, b, p) for m in ("rce", "e2c") for b in batches for p in precisions}
+    for (_, _, precision), r in trains.items():
         # FLOPs counted from the layer shapes: the planar MLPs do > 2 x 1600 x 300 per sample
         assert r["mflop_per_sample"] > 2 * 2 * 1600 * 300 / 1e6 and r["samples_per_s"] > 0
-        assert r["fraction_of_peak"] == pytest.approx(r["gflops"] / written["peak"]["gflops"])
+        assert r["fraction_of_peak"] == pytest.approx(
+            r["gflops"] / written["peak"][precision]["gflops"])
+    verdicts = {t["target"]: t["verdict"] for t in written["targets"]}
+    assert len(verdicts) == len(perf.TARGETS)
+    assert verdicts["planar iLQR episode (quick) <= 0.5 s"] == "not measured"   # no plan part
+    if "bf16" in precisions:
+        assert verdicts["MLP-domain training >= 25% of the bf16 peak at batch 32"] in ("met", "missed")
     assert {r["model"] for r in written["parallel"]} == {"rce", "e2c"}
     assert all(r["speedup"] > 0 and r["seeds"] == 2 for r in written["parallel"])
     (data,) = written["data"]
