@@ -29,7 +29,11 @@ physics:
   state_box: [[-2.4, 2.4], [-2.4, 2.4], [-2.4, 2.4], [-2.0, 2.0], [-2.0, 2.0], [-2.0, 2.0]]   # data: angles just inside the limits, |q_dot| <= the top speed
   task_box: [[-2.0, 2.0], [-2.0, 2.0], [-2.0, 2.0]]   # start and goal configurations, uniform, at rest
   min_start_goal_distance: 0.3      # m between the start and goal end effectors (no episode starts solved)
-  goal_radius: 0.08                 # success: end effector within 8 cm of the goal's (~9% of the reach, 5 px), reached and held to T
+  goal_radius: 0.08                 # r_0: end effector within 8 cm of the goal's (~9% of the reach, 5 px); inside by T and at T
+  # The radius widens by goal_kappa x noise x (the angle noise unit x the reach) (SPEC section 4).
+  # `rce-bench calibrate experiment=table4` (quick, seeds 0-19, 2026-12-16): the oracle 20/20 and
+  # random 0/20 at noise 0 and 1 for every kappa of the ladder, so kappa 0.
+  goal_kappa: 0.0
   noise_unit: [0.005, 0.005, 0.005, 0.02, 0.02, 0.02]   # noise std per level (rad, rad/s): level 2 degrades the oracle to 14/20 (seeds 0-19); [0.01, 0.05] destroyed it (2/20)
   cost_q: [1.0, 1.0, 1.0, 0.01, 0.01, 0.01]   # planning loss Q = diag on (angles, velocities) about the goal configuration at rest
   cost_r: 0.1                       # R = 0.1 I on the torques [N m]

@@ -22,7 +22,11 @@ physics:
   state_box: [[-1.0, 1.0], [-0.785, 0.785], [-1.5, 1.5], [-2.0, 2.0]]   # data (x m, theta rad, x_dot m/s, theta_dot rad/s): around the balanced region, |theta| <= pi/4
   start_box: [[-0.5, 0.5], [-0.2, 0.2], [-0.05, 0.05], [-0.05, 0.05]]   # perturbed upright start: pole within 0.2 rad, cart off centre, nearly at rest; the goal is (0, 0, 0, 0)
   goal_angle: 0.3          # success band |theta| <= 0.3 rad ...
-  goal_x: 1.0              # ... and |x| <= 1 m (inside the data box, well inside the suite's +-1.8 m rail), held for all T steps
+  goal_x: 1.0              # ... and |x| <= 1 m (inside the data box, well inside the suite's +-1.8 m rail); inside by T and at T
+  # Each band widens by goal_kappa x noise x its noise_unit (SPEC section 4). `rce-bench calibrate
+  # experiment=table3` (quick, seeds 0-19, 2026-12-16): the oracle 20/20 and random 0/20 at noise
+  # 0, 1 and 2 for every kappa of the ladder, so kappa 0.
+  goal_kappa: 0.0
   noise_unit: [0.005, 0.005, 0.02, 0.03]   # noise std per level (m, rad, m/s, rad/s): level 2 raises the oracle's planning loss 3.7 -> 9.6 and keeps it balancing (20/20, seeds 0-19)
   cost_q: [1.0, 10.0, 0.1, 0.1]   # planning loss Q = diag on (x, theta, x_dot, theta_dot): the pole angle matters most
   cost_r: 0.1              # R = 0.1 on ctrl

@@ -16,7 +16,11 @@ physics:
   action_repeat: 5         # 5 suite steps of 0.02 s = 0.1 s per control step: T = 100 spans 10 s
   state_box: [[-3.141592653589793, 3.141592653589793], [-8.0, 8.0]]    # data: every angle; |theta_dot| <= 8 rad/s ~ a fall from upright through the bottom (8.9)
   start_box: [[3.041592653589793, 3.241592653589793], [-0.5, 0.5]]     # start hanging down (theta = pi +- 0.1 rad) swinging gently (|theta_dot| <= 0.5): from +-0.1 rad/s (and R = 0.1) the short-horizon oracle stayed stuck near the bottom in 2/20; the goal is upright at rest
-  goal_angle: 0.523598775598299   # success: |theta| <= pi/6 (SPEC), reached within T and held to T
+  goal_angle: 0.523598775598299   # r_0: |theta| <= pi/6 (SPEC); success: inside by T and at T
+  # The band widens by goal_kappa x noise x noise_unit[theta] (SPEC section 4). `rce-bench calibrate
+  # experiment=table2` (quick, seeds 0-19, 2026-12-16): the oracle 20/20 and random 0/20 at noise
+  # 0, 1 and 2 for every kappa of the ladder, so kappa 0: the band does not need to widen.
+  goal_kappa: 0.0
   noise_unit: [0.02, 0.05]  # noise std per level (rad, rad/s): the oracle succeeds 20/20, 19/20, 10/20 at levels 0, 1, 2 (seeds 0-19); at [0.03, 0.1] level 2 destroyed it
   cost_q: [1.0, 0.1]       # planning loss Q = diag(1, 0.1) on (theta [rad], theta_dot [rad/s]), goal (0, 0)
   cost_r: 0.3              # R = 0.3 on the torque [N m]: at 0.1 the short-horizon oracle settled at the torque-vs-gravity equilibrium (theta ~ +-2.7) in 3/20 episodes, at 0.3 in 0/20
