@@ -12,6 +12,7 @@
     rce-bench figure3 ENV                  results/figures/figure3_ENV.png from the runs there are
     rce-bench calibrate experiment=table1  the domain's goal_kappa from the oracle and random policy
                                            on seeds 0-19 at the table's noise levels
+    rce-bench compare RESULTS_A RESULTS_B  two folders' cells side by side (fp32 vs bf16, ...)
     rce-bench list                         the models, envs, profiles and experiments there are
     rce-bench perf [parts=...] [env=...]   the benchmark (make bench): throughput vs the matmul
                                            peak, planning, data generation, end-to-end runs
@@ -322,6 +323,24 @@ def cmd_calibrate(args: list[str]) -> int:
     return 0
 
 
+def cmd_compare(args: list[str]) -> int:
+    """`rce-bench compare RESULTS_A RESULTS_B [env=NAME]`: two folders' cells side by side."""
+    from bench.compare import compare
+
+    folders = [a for a in args if "=" not in a]
+    opts = dict(a.split("=", 1) for a in args if "=" in a)
+    if len(folders) != 2 or set(opts) - {"env"}:
+        raise UsageError("usage: rce-bench compare RESULTS_A RESULTS_B [env=NAME]")
+    for folder in folders:
+        if not (Path(folder) / "runs").is_dir():
+            raise UsageError(f"{folder!r} holds no runs/ folder (give two results_dir folders)")
+    try:
+        print(compare(*folders, env=opts.get("env")))
+    except ValueError as err:
+        raise UsageError(str(err)) from None
+    return 0
+
+
 def cmd_list(args: list[str]) -> int:
     for group in GROUPS:
         print(f"{group}: {', '.join(group_options(group))}")
@@ -368,7 +387,8 @@ def cmd_perf(args: list[str]) -> int:
 
 
 COMMANDS = {"run": cmd_run, "perf": cmd_perf, "sweep": cmd_sweep, "table": cmd_table, "record": cmd_record,
-            "view": cmd_view, "figure3": cmd_figure, "calibrate": cmd_calibrate, "list": cmd_list}
+            "view": cmd_view, "figure3": cmd_figure, "calibrate": cmd_calibrate,
+            "compare": cmd_compare, "list": cmd_list}
 
 
 def setup_logging() -> None:

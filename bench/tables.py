@@ -35,8 +35,8 @@ RATES = ("success", "success_strict", "success_clean", "reached")  # fractions o
 PERCENT = RATES + ("time_in_goal",)                               # shown x 100
 TIDY_METRICS = SUMMARY_METRICS + ("latent_r2", "train_seconds", "plan_seconds", "data_seconds",
                                   "episodes")
-TIDY_COLUMNS = ["env", "model", "noise", "seed", "profile", "status", "rules", "run", "metric",
-                "value"]
+TIDY_COLUMNS = ["env", "model", "noise", "seed", "profile", "precision", "status", "rules", "run",
+                "metric", "value"]
 TITLES = {"recon_loss": "Reconstruction loss", "pred_loss": "Prediction loss",
           "plan_loss": "Planning loss", "success": "Success rate",
           "time_in_goal": "% time in goal", "success_strict": "Success, fixed r_0",
@@ -93,7 +93,7 @@ def collect(results_dir: str | Path) -> pd.DataFrame:
             value = episode_count(m) if metric == "episodes" else m.get(metric)
             rows.append({"env": m["env"], "model": m["model"], "noise": float(m["noise"]),
                          "seed": int(m["seed"]), "profile": m.get("profile"),
-                         "status": m.get("status"), "rules": rules_label(m.get("rules")),
+                         "precision": m.get("precision", "fp32"), "status": m.get("status"), "rules": rules_label(m.get("rules")),
                          "run": str(run), "metric": metric,
                          "value": math.nan if value is None else float(value)})
     return pd.DataFrame(rows, columns=TIDY_COLUMNS)
