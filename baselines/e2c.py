@@ -8,9 +8,10 @@ from rce.gaussian import (
     bce_with_logits_sum,
     kl_diag_std_normal,
     kl_rank_one_to_diag,
+    kl_rank_one_to_diag_public,
     reparameterize,
 )
-from rce.latent import Batch, LatentModel
+from rce.latent import Batch, LatentModel, check_variant
 from rce.linalg import rank_one_logabsdet, rank_one_matrix
 from rce.networks import build_decoder, build_encoder, linear_params_size, mlp, scaled, split_linear_params
 
@@ -27,6 +28,19 @@ class E2CTransition(nn.Module):
         return split_linear_params(self.net(z), self.n_z, self.n_u)
 
 
+# Named variants (model.params.variant), each one hypothesis for the paper's E2C numbers (its
+# noise claim); "exact" is E2C as the SPEC defines it, the default.
+VARIANTS = {
+    "exact": "the SPEC's E2C: exact full-covariance transition KL, a sample decoded",
+    "public_kl": "the transition KL as public E2C ports print it: the variance ratio counted "
+                 "twice in its log-determinant (rce.gaussian.kl_rank_one_to_diag_public)",
+    "decode_mean": "the next frame decoded from the transition's mean A mu_t + B u_t + o_t "
+                   "instead of its sample",
+    "kl_target_stop_grad": "no gradient of the transition KL into the encoder's q(z_{t+1}|x_{t+1}) "
+                           "(its target is held fixed)",
+}
+
+
 class E2C(LatentModel):
     """E2C with a full-covariance transition and a lambda-weighted consistency KL.
 
@@ -38,7 +52,7 @@ class E2C(LatentModel):
     """
 
     def __init__(self, obs_shape, n_u: int, n_z: int, net, transition, width_scale: float = 1.0,
-                 kl_lambda: float = 0.25):
+                 kl_lambda: float = 0.25, variant: str = "exact"):
         super().__init__()
         self.n_z, self.n_u = n_z, n_u
         s = width_scale
@@ -46,6 +60,7 @@ class E2C(LatentModel):
         self.decoder = build_decoder(net, obs_shape, n_z, s)
         self.transition = E2CTransition(n_z, n_u, scaled(transition.l5, s), scaled(transition.l6, s))
         self.kl_lambda = float(kl_lambda)
+        self.variant = check_variant(variant, VARIANTS, "e2c")
 
     def loss(self, batch: Batch) -> tuple[Tensor, dict[str, Tensor]]:
         x, u, x_next = batch["x"], batch["u"], batch["x_next"]
@@ -57,11 +72,15 @@ class E2C(LatentModel):
         z_hat = (A @ z0[..., None]).squeeze(-1) + Bu_o                  # sample of N(A mu + Bu + o, C)
         mean_hat = (A @ mu0[..., None]).squeeze(-1) + Bu_o
 
-        logits_now, logits_next = self.decode(torch.cat([z0, z_hat])).chunk(2)  # one call, 2B rows
+        decoded_next = mean_hat if self.variant == "decode_mean" else z_hat
+        logits_now, logits_next = self.decode(torch.cat([z0, decoded_next])).chunk(2)  # 2B rows
         bce_now = bce_with_logits_sum(logits_now, x)
         bce_next = bce_with_logits_sum(logits_next, x_next)
         kl_prior = kl_diag_std_normal(mu0, logvar0)
-        kl_trans = kl_rank_one_to_diag(mean_hat, A, logvar0, rank_one_logabsdet(v, r), mu1, logvar1)
+        kl = kl_rank_one_to_diag_public if self.variant == "public_kl" else kl_rank_one_to_diag
+        if self.variant == "kl_target_stop_grad":
+            mu1, logvar1 = mu1.detach(), logvar1.detach()
+        kl_trans = kl(mean_hat, A, logvar0, rank_one_logabsdet(v, r), mu1, logvar1)
         total = bce_now + bce_next + kl_prior + self.kl_lambda * kl_trans
         terms = {"bce_now": bce_now.mean(), "bce_next": bce_next.mean(),
                  "kl_prior": kl_prior.mean(), "kl_transition": kl_trans.mean()}

@@ -91,6 +91,19 @@ def kl_rank_one_to_diag(
     return 0.5 * (trace + maha - mean_q.shape[-1] + logvar_p.sum(-1) - logdet_c)
 
 
+def kl_rank_one_to_diag_public(
+    mean_q: Tensor, A: Tensor, logvar_0: Tensor, logdet_A: Tensor, mean_p: Tensor,
+    logvar_p: Tensor,
+) -> Tensor:
+    """E2C's transition KL as public E2C ports print it (a variant, not the KL): the same as
+    kl_rank_one_to_diag but with the log-determinant term 2 [sum(logvar_p - logvar_0) - log|det A|]
+    (tung-nd/E2C-pytorch normal.py, `2 * (sum(q_z_next.logvar - q_z_next_pred.logvar) -
+    torch.log(1 + sum(v*r)))`), which counts the variance ratio log|Sigma_p| / |Sigma_0| twice.
+    = kl_rank_one_to_diag + 1/2 sum(logvar_p - logvar_0)."""
+    exact = kl_rank_one_to_diag(mean_q, A, logvar_0, logdet_A, mean_p, logvar_p)
+    return exact + 0.5 * (logvar_p - logvar_0).sum(-1)
+
+
 def bce_with_logits_sum(logits: Tensor, target: Tensor) -> Tensor:
     """Bernoulli negative log-likelihood summed over every non-batch dim: [B]."""
     bce = torch.nn.functional.binary_cross_entropy_with_logits(logits, target, reduction="none")

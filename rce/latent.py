@@ -7,6 +7,14 @@ from torch import Tensor, nn
 Batch = dict[str, Tensor]  # x [B, C, H, W], u [B, n_u], x_next [B, C, H, W] (float32)
 
 
+def check_variant(variant: str, variants: dict[str, str], model: str) -> str:
+    """A model's named variant (model.params.variant): one of `variants`, else a ValueError
+    naming the valid ones."""
+    if variant not in variants:
+        raise ValueError(f"unknown {model} variant {variant!r}; valid: {', '.join(variants)}")
+    return variant
+
+
 class LatentModel(nn.Module):
     """A locally-linear controllable embedding: encoder, decoder and a local linear transition.
 

@@ -12,7 +12,7 @@ from rce.gaussian import (
     log_prob_diag,
     reparameterize,
 )
-from rce.latent import Batch, LatentModel
+from rce.latent import Batch, LatentModel, check_variant
 from rce.linalg import rank_one_apply, rank_one_inverse
 from rce.networks import (
     build_decoder,
@@ -61,6 +61,14 @@ class LinearizationNet(nn.Module):
         return nn.functional.softplus(w), nn.functional.softplus(r), B, c
 
 
+# Named variants (model.params.variant); "bound" is the paper's L^RCE, the default.
+VARIANTS = {
+    "bound": "the paper's L^RCE (Eq. 13)",
+    "exact_bound": "the exact ELBO: L^RCE + E log(1 + r^T w), the Jacobian term the appendix drops "
+                   "when it cancels the two Dirac deltas (|det M_t| = 1 + r^T w)",
+}
+
+
 class RCE(LatentModel):
     """The RCE model: encoder q_phi, decoder p(x|z), backward encoder q_varphi, linearization net.
 
@@ -76,7 +84,8 @@ class RCE(LatentModel):
 
     def __init__(self, obs_shape, n_u: int, n_z: int, net, transition, width_scale: float = 1.0,
                  u_perturb_std: float = 0.0, middle_weight_start: float = 1.0,
-                 middle_weight_end: float = 1.0, middle_weight_epochs: int = 0):
+                 middle_weight_end: float = 1.0, middle_weight_epochs: int = 0,
+                 variant: str = "bound"):
         super().__init__()
         self.n_z, self.n_u = n_z, n_u
         d_x = int(torch.tensor(obs_shape).prod())
@@ -89,6 +98,7 @@ class RCE(LatentModel):
         self.u_perturb_std = float(u_perturb_std)
         self.schedule = (float(middle_weight_start), float(middle_weight_end), int(middle_weight_epochs))
         self.middle_weight = float(middle_weight_start)
+        self.variant = check_variant(variant, VARIANTS, "rce")
 
     def begin_epoch(self, epoch: int, n_epochs: int) -> None:
         start, end, span = self.schedule
@@ -115,6 +125,10 @@ class RCE(LatentModel):
         total = recon + beta * (kl - entropy) + nll_z
         terms = {"bce_next": recon.mean(), "kl_backward": kl.mean(),
                  "entropy_next": entropy.mean(), "nll_z": nll_z.mean()}
+        if self.variant == "exact_bound":   # -(L^RCE + log|det M_t|), log|det M_t| = log(1 + r^T w)
+            log_det = torch.log1p((r * w).sum(-1))
+            total = total - log_det
+            terms["log_det_m"] = log_det.mean()
         return total.mean(), terms
 
     def linearize(self, z: Tensor, u: Tensor) -> tuple[Tensor, Tensor, Tensor]:

@@ -69,6 +69,9 @@ def test_smoke_run_writes_a_complete_run_directory(tmp_path, model):
     (["nosuchkey=1"], "Key 'nosuchkey' not in 'Config'"),
     (["model.params.bogus=1"], "Key 'bogus' is not in struct"),
     (["+model.params.bogus=1"], "do not fit its constructor"),
+    (["+model.params.variant=bogus"], "unknown rce variant 'bogus'; valid: bound, exact_bound"),
+    (["model=e2c", "+model.params.variant=x"],
+     "unknown e2c variant 'x'; valid: exact, public_kl, decode_mean, kl_target_stop_grad"),
 ])
 def test_bad_input_is_one_clear_line_with_exit_2_and_writes_nothing(tmp_path, args, needle):
     out = rce_bench("run", *args, "profile=smoke", f"results_dir={tmp_path / 'results'}")
