@@ -61,6 +61,7 @@ egl:
 	fi
 
 test:
+	lint-imports --no-cache
 	$(PY) -m pytest
 
 smoke:

@@ -28,103 +28,14 @@ import os
 import sys
 from pathlib import Path
 
-CONF_DIR = Path(__file__).resolve().parent.parent / "conf"
-GROUPS = ("model", "env", "profile", "experiment")
+# composing a config from overrides is the library's (bench.config), so that no library module
+# needs this one; UsageError and compose are re-exported here for the command line's callers
+from bench.config import (CONF_DIR, GROUPS, UsageError, check_group_overrides, compose,
+                          experiment_overrides, group_options, one_paragraph, override_key)
+from bench.io import setup_logging
+
 USAGE = __doc__.split("\n\n")[1]
-
-
-class UsageError(Exception):
-    """Bad command-line input: reported as one paragraph with exit code 2."""
-
-
-def group_options(group: str) -> list[str]:
-    return sorted(p.stem for p in (CONF_DIR / group).glob("*.yaml"))
-
-
-def override_key(item: str) -> str:
-    return item.partition("=")[0].lstrip("+~")
-
-
-def experiment_overrides(overrides: list[str]) -> list[str]:
-    """`experiment=NAME` as Hydra needs it: `+experiment=NAME` while conf/config.yaml's defaults
-    list names no experiment group (either spelling works on our command line)."""
-    if _defaults_list_experiment():
-        return list(overrides)
-    return [f"+{item}" if item.startswith("experiment=") else item for item in overrides]
-
-
-def _defaults_list_experiment() -> bool:
-    from omegaconf import OmegaConf
-
-    for entry in OmegaConf.load(CONF_DIR / "config.yaml").get("defaults", []):
-        # `- experiment: null` or `- optional experiment: ...`
-        if OmegaConf.is_dict(entry) and any(str(k).split()[-1] == "experiment" for k in entry):
-            return True
-    return False
-
-
-def check_group_overrides(overrides: list[str]) -> None:
-    """Name an unknown model/env/profile and list the valid ones (before Hydra's longer text)."""
-    for item in overrides:
-        key, sep, value = item.partition("=")
-        key = key.lstrip("+~")
-        if sep and key in GROUPS:
-            for choice in value.split(","):
-                if choice not in group_options(key):
-                    raise UsageError(f"unknown {key} {choice!r}; valid: {', '.join(group_options(key))}")
-
-
-def check_added_keys(overrides: list[str]) -> None:
-    """A key added with `+` (or `++`) must be one the schema knows: Hydra would add any name
-    and the run would ignore it. Below an open mapping of the schema (env.physics, model.params,
-    env.model_params) the keys are the consumer's to check (a domain rejects unknown params)."""
-    from bench.config import known_key
-
-    for item in overrides:
-        if not item.startswith("+"):
-            continue
-        key = override_key(item)
-        if key == "experiment" or key.startswith("hydra.") or "=" not in item:
-            continue
-        problem = known_key(key)
-        if problem:
-            raise UsageError(problem)
-
-
-def compose(overrides: list[str], hydra_node: bool = False):
-    """The run's config: conf/config.yaml + overrides, validated against the typed schema
-    (with `hydra_node`, also the hydra node: sweeper params, launcher)."""
-    from hydra import compose as hydra_compose
-    from hydra import initialize_config_dir
-    from hydra.errors import HydraException
-    from omegaconf.errors import OmegaConfBaseException
-
-    from bench.config import register_configs
-
-    overrides = experiment_overrides(overrides)
-    check_group_overrides(overrides)
-    check_added_keys(overrides)
-    register_configs()
-    try:
-        with initialize_config_dir(config_dir=str(CONF_DIR), version_base=None):
-            return hydra_compose(config_name="config", overrides=overrides,
-                                 return_hydra_config=hydra_node)
-    except (HydraException, OmegaConfBaseException) as err:
-        raise UsageError(_one_paragraph(err)) from None
-
-
-def _one_paragraph(err: BaseException) -> str:
-    """Hydra's message and its causes (where OmegaConf says which key and type) as one line."""
-    parts: list[str] = []
-    while err is not None:
-        lines = [ln.strip() for ln in str(err).splitlines() if ln.strip()]
-        # OmegaConf appends "full_key: ... object_type=..."; keep the key, drop the type dump
-        lines = [ln for ln in lines if not ln.startswith(("object_type=", "Set the environment"))]
-        text = " ".join(ln.replace("    object_type=Config", "") for ln in lines)
-        if text and text not in parts and "$VALUE" not in text:
-            parts.append(text)
-        err = err.__cause__ or err.__context__
-    return ": ".join(parts)
+__all__ = ["CONF_DIR", "UsageError", "compose", "main"]
 
 
 def cmd_run(args: list[str]) -> int:
@@ -136,7 +47,7 @@ def cmd_run(args: list[str]) -> int:
         return _multirun(overrides)
     cfg = compose(overrides)
     from bench.registry import UnknownNameError
-    from bench.runner import execute_all
+    from bench.runner import execute_all, summary_lines
     from bench.sweep import run_plan_line
 
     try:
@@ -159,25 +70,6 @@ def check_hardware(cfg) -> None:
     device = resolve_device(cfg.device)
     if MODELS.get(cfg.model.name).learned:
         resolve_precision(cfg.precision, device)
-
-
-def summary_lines(done: list[dict], cfg) -> str:
-    """One summary line per run of `done` (runs of cfg that differ only in their seed)."""
-    from bench.runner import run_dir, with_seed
-
-    return "\n".join(summary_line(m, run_dir(with_seed(cfg, m["seed"]))) for m in done)
-
-
-def summary_line(m: dict, where) -> str:
-    def fmt(key):
-        v = m.get(key)
-        return "-" if v is None else f"{v:.3f}" if isinstance(v, float) else str(v)
-
-    return (f"{m['model']} {m['env']} noise={m['noise']:g} seed={m['seed']} [{m['profile']}] "
-            f"status={m['status']} recon={fmt('recon_loss')} pred={fmt('pred_loss')} "
-            f"plan={fmt('plan_loss')} success={fmt('success')} reached={fmt('reached')} "
-            f"goal_error={fmt('final_goal_error')} latent_r2={fmt('latent_r2')} "
-            f"train={m['train_seconds']:.1f}s plan={m['plan_seconds']:.1f}s -> {where}")
 
 
 def _multirun(overrides: list[str]) -> int:
@@ -205,13 +97,13 @@ def cmd_sweep(args: list[str]) -> int:
     try:
         cfg = compose(sweep.fixed_overrides(overrides), hydra_node=True)
     except (HydraException, ValueError) as err:   # the override grammar's errors
-        raise UsageError(_one_paragraph(err)) from None
+        raise UsageError(one_paragraph(err)) from None
     try:
         validate(cfg)
         plan = sweep.plan(cfg, overrides)
         sweep.launches(plan, overrides)   # parallel seeds need consecutive seeds: say so now
     except (ConfigError, ValueError) as err:
-        raise UsageError(_one_paragraph(err)) from None
+        raise UsageError(one_paragraph(err)) from None
     _check_grid(plan)
     if plan.conflicts:
         example = plan.conflicts[0].path(plan.results_dir)
@@ -389,11 +281,6 @@ def cmd_perf(args: list[str]) -> int:
 COMMANDS = {"run": cmd_run, "perf": cmd_perf, "sweep": cmd_sweep, "table": cmd_table, "record": cmd_record,
             "view": cmd_view, "figure3": cmd_figure, "calibrate": cmd_calibrate,
             "compare": cmd_compare, "list": cmd_list}
-
-
-def setup_logging() -> None:
-    logging.basicConfig(level=logging.INFO, format="%(message)s", force=True)
-    logging.getLogger("OpenGL").setLevel(logging.WARNING)  # "No OpenGL_accelerate module" noise
 
 
 def main(argv: list[str] | None = None) -> int:

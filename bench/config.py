@@ -8,10 +8,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Dict, List, Optional
 
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING
+
+
+CONF_DIR = Path(__file__).resolve().parent.parent / "conf"
+GROUPS = ("model", "env", "profile", "experiment")
 
 
 class ConfigError(ValueError):
@@ -246,3 +251,97 @@ def derived_sizes(cfg) -> Sizes:
 def noise_label(noise: float) -> str:
     """The noise level as it appears in run paths: 0, 1, 2, 0.5 (never 2.0 vs 2 twice)."""
     return f"{float(noise):g}"
+
+
+# --- composing a run's config from the command line's overrides ----------------------------
+
+
+class UsageError(ConfigError):
+    """Bad command-line input (an override Hydra rejects, an unknown name): the CLI reports it
+    as one paragraph with exit code 2."""
+
+
+def group_options(group: str) -> list[str]:
+    return sorted(p.stem for p in (CONF_DIR / group).glob("*.yaml"))
+
+
+def override_key(item: str) -> str:
+    return item.partition("=")[0].lstrip("+~")
+
+
+def experiment_overrides(overrides: list[str]) -> list[str]:
+    """`experiment=NAME` as Hydra needs it: `+experiment=NAME` while conf/config.yaml's defaults
+    list names no experiment group (either spelling works on our command line)."""
+    if _defaults_list_experiment():
+        return list(overrides)
+    return [f"+{item}" if item.startswith("experiment=") else item for item in overrides]
+
+
+def _defaults_list_experiment() -> bool:
+    from omegaconf import OmegaConf
+
+    for entry in OmegaConf.load(CONF_DIR / "config.yaml").get("defaults", []):
+        # `- experiment: null` or `- optional experiment: ...`
+        if OmegaConf.is_dict(entry) and any(str(k).split()[-1] == "experiment" for k in entry):
+            return True
+    return False
+
+
+def check_group_overrides(overrides: list[str]) -> None:
+    """Name an unknown model/env/profile and list the valid ones (before Hydra's longer text)."""
+    for item in overrides:
+        key, sep, value = item.partition("=")
+        key = key.lstrip("+~")
+        if sep and key in GROUPS:
+            for choice in value.split(","):
+                if choice not in group_options(key):
+                    raise UsageError(f"unknown {key} {choice!r}; valid: {', '.join(group_options(key))}")
+
+
+def check_added_keys(overrides: list[str]) -> None:
+    """A key added with `+` (or `++`) must be one the schema knows: Hydra would add any name
+    and the run would ignore it. Below an open mapping of the schema (env.physics, model.params,
+    env.model_params) the keys are the consumer's to check (a domain rejects unknown params)."""
+    for item in overrides:
+        if not item.startswith("+"):
+            continue
+        key = override_key(item)
+        if key == "experiment" or key.startswith("hydra.") or "=" not in item:
+            continue
+        problem = known_key(key)
+        if problem:
+            raise UsageError(problem)
+
+
+def compose(overrides: list[str], hydra_node: bool = False):
+    """The run's config: conf/config.yaml + overrides, validated against the typed schema
+    (with `hydra_node`, also the hydra node: sweeper params, launcher)."""
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
+    from hydra.errors import HydraException
+    from omegaconf.errors import OmegaConfBaseException
+
+    overrides = experiment_overrides(overrides)
+    check_group_overrides(overrides)
+    check_added_keys(overrides)
+    register_configs()
+    try:
+        with initialize_config_dir(config_dir=str(CONF_DIR), version_base=None):
+            return hydra_compose(config_name="config", overrides=overrides,
+                                 return_hydra_config=hydra_node)
+    except (HydraException, OmegaConfBaseException) as err:
+        raise UsageError(one_paragraph(err)) from None
+
+
+def one_paragraph(err: BaseException) -> str:
+    """Hydra's message and its causes (where OmegaConf says which key and type) as one line."""
+    parts: list[str] = []
+    while err is not None:
+        lines = [ln.strip() for ln in str(err).splitlines() if ln.strip()]
+        # OmegaConf appends "full_key: ... object_type=..."; keep the key, drop the type dump
+        lines = [ln for ln in lines if not ln.startswith(("object_type=", "Set the environment"))]
+        text = " ".join(ln.replace("    object_type=Config", "") for ln in lines)
+        if text and text not in parts and "$VALUE" not in text:
+            parts.append(text)
+        err = err.__cause__ or err.__context__
+    return ": ".join(parts)

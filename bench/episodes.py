@@ -4,7 +4,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import torch
 
+from bench.config import derived_sizes
 from bench.domains.base import Domain, success_from_trajectory
 from bench.policies import Policy
 
@@ -61,3 +63,22 @@ def run_episodes(domain: Domain, policy: Policy, start: np.ndarray, goal: np.nda
     states_a, actions_a = np.stack(states), np.stack(actions)
     return EpisodeResult(states_a, actions_a, goal, planning_loss(domain, states_a, actions_a, goal),
                          **score(domain, states_a, goal))
+
+
+def plan_episode(cfg, domain, entry, model, generator, device, progress=None):
+    """The run's planning episodes: (EpisodeResult, the policy's trace). Deterministic given the
+    seed and the generator's state (the iLQR's random initial actions)."""
+    sizes = derived_sizes(cfg)
+    rng = np.random.default_rng([cfg.seed, 7])  # the real system's noise and the task draw
+    start, goal = domain.start_goal(rng, cfg.plan.episodes)
+    policy = entry.make_policy(domain, model, cfg.plan, sizes.mpc_horizon, cfg.profile.ilqr_iters,
+                               generator, device)
+    # iLQR works on tiny matrices: extra threads only add synchronisation (measured: 1 thread
+    # is faster and much steadier than 2 on a shared 2-core machine)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        episode = run_episodes(domain, policy, start, goal, sizes.T, rng, progress=progress)
+    finally:
+        torch.set_num_threads(threads)
+    return episode, getattr(policy, "trace", {"state": [], "plan": []})

@@ -72,9 +72,9 @@ def probe_latents(model, domain, states: np.ndarray,
                   actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(encoded [T+1, n_z], predicted [T+1, n_z]) along a true trajectory: the encoder means of
     its observations, and the model's open-loop rollout z_{t+1} = step(z_t, u_t) from the first."""
-    from bench.recording import _true_trajectory_obs, encode_observations
+    from bench.recording import true_trajectory_obs, encode_observations
 
-    obs = _true_trajectory_obs(domain, states)[:, 0]                          # [T+1, C, H, W]
+    obs = true_trajectory_obs(domain, states)[:, 0]                          # [T+1, C, H, W]
     encoded = encode_observations(model, obs)
     z = torch.as_tensor(encoded[:1], dtype=torch.float32)
     predicted = [z]
@@ -87,7 +87,7 @@ def probe_latents(model, domain, states: np.ndarray,
 def _draw_cell(ax, run_dir: Path) -> str:
     """One cell: the run's latent map, its encoded probe trajectory and the model's prediction
     of it. Returns the cell's caption."""
-    from bench.recording import (PLANNED_RGB, Projection, _frame, _mpl_rgb, encode_states,
+    from bench.recording import (PLANNED_RGB, Projection, frame_limits, mpl_rgb, encode_states,
                                  load_run, map_colors, map_states)
 
     run = load_run(run_dir)
@@ -102,8 +102,8 @@ def _draw_cell(ax, run_dir: Path) -> str:
     encoded, predicted = probe_latents(run.model, run.domain, p_states, p_actions)
     enc, pred = proj(encoded), proj(predicted)
     ax.plot(enc[:, 0], enc[:, 1], color="black", lw=1.4, marker=".", ms=3, label="encoded")
-    ax.plot(pred[:, 0], pred[:, 1], color=_mpl_rgb(PLANNED_RGB), lw=1.3, ls="--", label="predicted")
-    _frame(ax, [pts[keep], enc])   # a prediction that runs off is cut at the map's frame
+    ax.plot(pred[:, 0], pred[:, 1], color=mpl_rgb(PLANNED_RGB), lw=1.3, ls="--", label="predicted")
+    frame_limits(ax, [pts[keep], enc])   # a prediction that runs off is cut at the map's frame
     caption = f"seed {int(run.cfg.seed)}"
     metrics = run_dir / "metrics.json"
     if metrics.is_file():

@@ -1,8 +1,10 @@
-"""Atomic file writes (temp file + rename) and hashing helpers: a kill never leaves half a file."""
+"""Atomic file writes (temp file + rename) and hashing helpers: a kill never leaves half a file;
+and the process's log format (messages on stderr)."""
 from __future__ import annotations
 
 import hashlib
 import json
+import logging
 import os
 import tempfile
 from pathlib import Path
@@ -70,3 +72,9 @@ def check_writable(folder: Path) -> None:
     except OSError as err:
         raise OSError(f"results folder {str(folder)!r} is not writable ({err.strerror or err}); "
                       f"choose another with results_dir=PATH") from None
+
+
+def setup_logging() -> None:
+    """Log lines as plain messages on stderr (the CLI and each sweep job)."""
+    logging.basicConfig(level=logging.INFO, format="%(message)s", force=True)
+    logging.getLogger("OpenGL").setLevel(logging.WARNING)  # "No OpenGL_accelerate module" noise

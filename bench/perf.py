@@ -88,7 +88,7 @@ def parse(args: list[str]) -> dict:
 # --- helpers -------------------------------------------------------------------------------------
 
 def _cfg(overrides: list[str]):
-    from bench.cli import compose
+    from bench.config import compose
 
     return compose(overrides)
 
@@ -219,7 +219,7 @@ def bench_plan(env: str, model_name: str, profile: str, episodes: int, device) -
 
     from bench.config import derived_sizes
     from bench.models import MODELS
-    from bench.runner import plan_episode
+    from bench.episodes import plan_episode
 
     cfg, domain, model = _domain_and_model(env, model_name, device, profile)
     cfg.plan.episodes = episodes

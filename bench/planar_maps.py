@@ -91,7 +91,7 @@ def _run(run: Path) -> None:
 def _data(results_dir: Path, seed: int, noise: float) -> None:
     from omegaconf import OmegaConf
 
-    from bench.cli import compose
+    from bench.config import compose
     from bench.data import load_or_generate
     from bench.domains import build_domain
     from bench.eigenmap import eigenmap

@@ -148,7 +148,7 @@ class RunView:
     decoded: np.ndarray | None      # [T+1, C, H, W] their decoded encodings (learned)
 
 
-def _true_trajectory_obs(domain: Domain, states: np.ndarray) -> np.ndarray:
+def true_trajectory_obs(domain: Domain, states: np.ndarray) -> np.ndarray:
     """Observations [T+1, B, C, H, W] along true states [T+1, B, ds], as run_episodes makes them."""
     two = domain.n_frames == 2
     obs = [domain.observe(states[0] if two else None, states[0])]
@@ -169,7 +169,7 @@ def build_view(domain: Domain, model, episode, trace: dict | None) -> RunView:
     plans = [proj(np.asarray(p)) for p in (trace or {}).get("plan", [])]
     executed = start = goal = state_exec = frames = decoded = None
     if episode is not None:
-        obs = _true_trajectory_obs(domain, episode.states)              # [T+1, B, C, H, W]
+        obs = true_trajectory_obs(domain, episode.states)              # [T+1, B, C, H, W]
         frames = obs[:, 0]
         if learned:
             T1, B = obs.shape[:2]
@@ -353,7 +353,7 @@ def write_recording(path: Path, *, cfg, domain: Domain, view: RunView, strips: d
 
 
 # --- the PNG ----------------------------------------------------------------------------------
-def _mpl_rgb(rgb: tuple[int, int, int]) -> tuple[float, float, float]:
+def mpl_rgb(rgb: tuple[int, int, int]) -> tuple[float, float, float]:
     return tuple(c / 255 for c in rgb)
 
 
@@ -370,7 +370,7 @@ def draw_map(ax, view: RunView, *, executed: bool = True, planned: bool = True,
         return [a[..., i] for i in range(d)]
 
     ax.scatter(*xy(pts), c=cols, s=point_size, linewidths=0)
-    _frame(ax, [pts] + ([view.executed.reshape(-1, d), view.goal] if executed and view.executed
+    frame_limits(ax, [pts] + ([view.executed.reshape(-1, d), view.goal] if executed and view.executed
                         is not None else []))
     if executed and view.executed is not None:
         for b in range(view.executed.shape[1]):
@@ -379,15 +379,15 @@ def draw_map(ax, view: RunView, *, executed: bool = True, planned: bool = True,
         if planned and view.plans:
             last = view.plans[-1]
             for b in range(last.shape[1]):
-                ax.plot(*xy(last[:, b]), color=_mpl_rgb(PLANNED_RGB), lw=1.4, ls="--",
+                ax.plot(*xy(last[:, b]), color=mpl_rgb(PLANNED_RGB), lw=1.4, ls="--",
                         label="last plan" if b == 0 else None, **clip)
-        ax.scatter(*xy(view.start), color=_mpl_rgb(START_RGB), marker="^", s=70,
+        ax.scatter(*xy(view.start), color=mpl_rgb(START_RGB), marker="^", s=70,
                    edgecolors="black", linewidths=0.6, label="start", zorder=5)
-        ax.scatter(*xy(view.goal), color=_mpl_rgb(GOAL_RGB), marker="*", s=150,
+        ax.scatter(*xy(view.goal), color=mpl_rgb(GOAL_RGB), marker="*", s=150,
                    edgecolors="black", linewidths=0.6, label="goal", zorder=5)
 
 
-def _frame(ax, parts: list[np.ndarray], margin: float = 0.08) -> None:
+def frame_limits(ax, parts: list[np.ndarray], margin: float = 0.08) -> None:
     """Axis limits around the map and the executed path: a plan that leaves the map is cut at
     the frame rather than shrinking the map to a dot."""
     parts = [p for p in parts if len(p)]
@@ -513,7 +513,7 @@ class LoadedRun:
 
 
 def _usage_error(message: str) -> Exception:
-    from bench.cli import UsageError
+    from bench.config import UsageError
 
     return UsageError(message)
 
@@ -608,7 +608,7 @@ def planning_generator(run: LoadedRun) -> torch.Generator:
 def replan(run: LoadedRun, generator: torch.Generator):
     """The run's planning episode again, exactly as the runner made it: (EpisodeResult, trace)."""
     from bench.models import MODELS
-    from bench.runner import plan_episode
+    from bench.episodes import plan_episode
 
     return plan_episode(run.cfg, run.domain, MODELS.get(run.cfg.model.name), run.model,
                         generator, run.device)
@@ -639,8 +639,8 @@ def _run_dir_from_args(args: list[str]) -> Path:
     key = args[0].partition("=")[0]
     if len(args) == 1 and ("=" not in args[0] or "/" in key or Path(args[0]).exists()):
         return Path(args[0])   # run paths have "=" in them too (noise=0/seed=0)
-    from bench.cli import compose
-    from bench.runner import run_dir
+    from bench.config import compose
+    from bench.rundirs import run_dir
 
     return run_dir(compose(args))
 

@@ -1,5 +1,8 @@
 """One run = (model, env, noise, seed): data, training, evaluation, planning, outputs.
 
+run_dir (bench.rundirs) and plan_episode (bench.episodes) are re-exported for the callers that
+know them from here.
+
 Everything a run writes goes first into `<run dir>.partial/`, each file atomically, and the
 folder is renamed to its fixed path `results/runs/<env>/<model>/noise=<level>/seed=<s>/` only
 when the run is complete (status ok or failed), so a kill never leaves a run that looks done.
@@ -23,17 +26,18 @@ import torch
 from omegaconf import OmegaConf
 from tqdm.auto import tqdm
 
-from bench.config import derived_sizes, noise_label, validate
+from bench.config import derived_sizes, validate
 from bench.data import load_or_generate
 from bench.domains import build_domain
 from bench.eigenmap import eigenmap, fit_encoder_to
+from bench.episodes import plan_episode
 from bench.hardware import HardwareError, resolve_device, resolve_precision
-from bench.episodes import run_episodes
 from bench.evaluate import latent_means, linear_r2, prediction_losses
 from bench.io import atomic_write, atomic_write_json, atomic_write_text, check_writable
 from bench.models import MODELS, build_model
 from bench.parallel import train_parallel
 from bench.recording import ArtifactsFailed, record_run
+from bench.rundirs import run_dir
 from bench.stages import stage
 from bench.train import BlurCurriculum, TrainingDiverged, history_csv, train
 
@@ -41,11 +45,6 @@ log = logging.getLogger(__name__)
 
 METRIC_KEYS = ("recon_loss", "pred_loss", "plan_loss", "success", "reached", "final_goal_error",
                "success_strict", "time_in_goal", "success_clean", "plan_loss_clean", "latent_r2")
-
-
-def run_dir(cfg) -> Path:
-    return (Path(cfg.results_dir) / "runs" / cfg.env.name / cfg.model.name
-            / f"noise={noise_label(cfg.noise)}" / f"seed={cfg.seed}")
 
 
 # every distribution that can change a run's numbers or its files (metrics.json "versions")
@@ -432,25 +431,6 @@ def _resume_state(stage: Path, cfg) -> dict | None:
     return state if state.get("epoch", 0) <= cfg.profile.epochs else None
 
 
-def plan_episode(cfg, domain, entry, model, generator, device, progress=None):
-    """The run's planning episodes: (EpisodeResult, the policy's trace). Deterministic given the
-    seed and the generator's state (the iLQR's random initial actions)."""
-    sizes = derived_sizes(cfg)
-    rng = np.random.default_rng([cfg.seed, 7])  # the real system's noise and the task draw
-    start, goal = domain.start_goal(rng, cfg.plan.episodes)
-    policy = entry.make_policy(domain, model, cfg.plan, sizes.mpc_horizon, cfg.profile.ilqr_iters,
-                               generator, device)
-    # iLQR works on tiny matrices: extra threads only add synchronisation (measured: 1 thread
-    # is faster and much steadier than 2 on a shared 2-core machine)
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
-        episode = run_episodes(domain, policy, start, goal, sizes.T, rng, progress=progress)
-    finally:
-        torch.set_num_threads(threads)
-    return episode, getattr(policy, "trace", {"state": [], "plan": []})
-
-
 def _plan(cfg, domain, entry, model, sizes, generator, device):
     """The planning episodes on the run's (noisy) system, and again on the noise-free one
     (success_clean, plan_loss_clean: SPEC section 4), from the same start, goal and planner
@@ -477,3 +457,20 @@ def _plan(cfg, domain, entry, model, sizes, generator, device):
                            "start": ep.states[0].tolist(), "goal": ep.goal.tolist(),
                            "final_state": ep.states[-1].tolist()}
     return metrics, ep, trace
+
+
+def summary_lines(done: list[dict], cfg) -> str:
+    """One summary line per run of `done` (runs of cfg that differ only in their seed)."""
+    return "\n".join(summary_line(m, run_dir(with_seed(cfg, m["seed"]))) for m in done)
+
+
+def summary_line(m: dict, where) -> str:
+    def fmt(key):
+        v = m.get(key)
+        return "-" if v is None else f"{v:.3f}" if isinstance(v, float) else str(v)
+
+    return (f"{m['model']} {m['env']} noise={m['noise']:g} seed={m['seed']} [{m['profile']}] "
+            f"status={m['status']} recon={fmt('recon_loss')} pred={fmt('pred_loss')} "
+            f"plan={fmt('plan_loss')} success={fmt('success')} reached={fmt('reached')} "
+            f"goal_error={fmt('final_goal_error')} latent_r2={fmt('latent_r2')} "
+            f"train={m['train_seconds']:.1f}s plan={m['plan_seconds']:.1f}s -> {where}")

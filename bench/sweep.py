@@ -21,9 +21,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TextIO
 
-from bench.config import noise_label
-
-CONF_DIR = Path(__file__).resolve().parent.parent / "conf"
+from bench.config import CONF_DIR, noise_label
+from bench.rundirs import run_path
 
 # Rough seconds per run, used for a (profile, env, model) until runs of that profile and env have
 # finished here (their measured train + plan + data seconds then replace these). All on this
@@ -52,17 +51,14 @@ STARTUP_SECONDS = 10.0   # a sweep's workers importing torch and mujoco (2-core 
 
 @dataclass(frozen=True)
 class RunKey:
-    """One run of a grid: where it lives is fixed by these four (bench.runner.run_dir)."""
+    """One run of a grid: where it lives is fixed by these four (bench.rundirs.run_path)."""
     env: str
     model: str
     noise: float
     seed: int
 
     def path(self, results_dir: str | Path) -> Path:
-        # mirrors bench.runner.run_dir (tests/test_sweep.py checks they agree); importing the
-        # runner would load torch and mujoco into the sweep's parent process for one path
-        return (Path(results_dir) / "runs" / self.env / self.model
-                / f"noise={noise_label(self.noise)}" / f"seed={self.seed}")
+        return run_path(results_dir, self.env, self.model, self.noise, self.seed)
 
 
 @dataclass
@@ -373,8 +369,8 @@ def task(cfg) -> float | None:
     # headless rendering; the CLI sets it at start and workers inherit it, but a submitit job on
     # a cluster node starts from the scheduler's environment
     os.environ.setdefault("MUJOCO_GL", "egl")
-    from bench.cli import setup_logging, summary_lines
-    from bench.runner import execute_all
+    from bench.io import setup_logging
+    from bench.runner import execute_all, summary_lines
 
     setup_logging()
     if cfg.threads == 0 and os.environ.get("SLURM_CPUS_PER_TASK"):
@@ -451,7 +447,7 @@ def launches(sweep: Plan, overrides: list[str]) -> list[list[str]]:
     """The multiruns that do the grid. With train.parallel_seeds = N > 1 the learned models get
     one job per group of N consecutive seeds (each job trains its group in one process, up to
     the grid's last seed) and the reference rows, which train nothing, one job per seed."""
-    from bench.cli import override_key
+    from bench.config import override_key
 
     n = sweep.parallel_seeds
     if n <= 1:

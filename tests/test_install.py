@@ -61,7 +61,7 @@ def test_the_check_finds_a_range_the_lock_breaks_and_a_dependency_it_lacks():
     reqs = project_requirements()
     moved = [Requirement("rerun-sdk>=0.47,<0.48") if r.name == "rerun-sdk" else r for r in reqs]
     assert any("does not admit the locked rerun-sdk==" in p for p in disagreements(lock, moved))
-    assert any("not in the lock" in p for p in disagreements(lock, reqs + [Requirement("rich>=13")]))
+    assert any("not in the lock" in p for p in disagreements(lock, reqs + [Requirement("flask>=3")]))
     dropped = [r for r in reqs if r.name != "gymnasium"]
     assert any("no longer asks for it" in p and "gymnasium" in p for p in disagreements(lock, dropped))
 
