@@ -16,7 +16,7 @@ help:
 	@echo "               dependency at its version in requirements.lock, and rce-bench itself (editable)"
 	@echo "make lock      requirements.lock again from pyproject.toml's ranges (keeps the pins that still fit)"
 	@echo "make upgrade   the newest versions the ranges allow: installed, tested, then written to the lock"
-	@echo "make test      the test suite (pytest)"
+	@echo "make test      the import contract (lint-imports), then the test suite (pytest)"
 	@echo "make smoke     one tiny end-to-end run per model on planar"
 	@echo "make bench     the benchmark: results/bench/<host>-<date>.json (BENCH_ARGS='parts=train env=planar ...')"
 	@echo "make table1    the paper's Table 1 (planar): sweep, then results/tables/table1.{md,csv,tex}"
@@ -60,8 +60,10 @@ egl:
 	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq $$missing; \
 	fi
 
+# the import contract (pyproject.toml, import-linter), then the tests; lint-imports beside $(PY)
+LINT_IMPORTS = $(shell $(PY) -c "import os, sys; print(os.path.join(os.path.dirname(sys.executable), 'lint-imports'))")
 test:
-	lint-imports --no-cache
+	$(LINT_IMPORTS) --no-cache
 	$(PY) -m pytest
 
 smoke:
