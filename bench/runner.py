@@ -179,11 +179,11 @@ def execute_seeds(cfg) -> list[dict]:
         runs = [_begin(with_seed(cfg, seed)) for seed in seeds]
     todo = [r for r in runs if not isinstance(r, dict)]
     if todo:
-        return _execute_group(runs, todo, cfg)
+        return _execute_group(runs, todo)
     return runs
 
 
-def _execute_group(runs: list, todo: list[_Run], cfg) -> list[dict]:
+def _execute_group(runs: list, todo: list[_Run]) -> list[dict]:
     """The unfinished seeds of a parallel group: trained together, then each finished."""
     with stage("train", todo[0].stage):
         seeds = _seeds(todo)
@@ -196,7 +196,7 @@ def _execute_group(runs: list, todo: list[_Run], cfg) -> list[dict]:
                 _eigenmap_start(run, data)
         results = train_parallel(
             [r.model for r in todo], datasets, [r.generator for r in todo],
-            device=todo[0].device, resume=resume, **training_options(cfg),
+            device=todo[0].device, resume=resume, **training_options(todo[0].cfg),  # precision resolved
             save_state=lambda state: save_checkpoint(ckpt, {**state, "seeds": seeds}))
     for run, result in zip(todo, results):
         try:

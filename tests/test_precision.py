@@ -122,6 +122,21 @@ def test_the_precision_is_recorded_and_part_of_the_runs_identity(tmp_path, monke
     assert "precision 'bf16'; this one 'smoke', 'fp32'" in capsys.readouterr().err
 
 
+def test_parallel_seeds_train_in_the_precision_auto_resolved(tmp_path, monkeypatch, capsys):
+    """A group of seeds trained in one process gets the run's resolved precision, not 'auto'."""
+    monkeypatch.setattr(hardware, "cpu_flags", lambda: {"amx_bf16"})
+    logs = {}
+    for precision in ("auto", "fp32"):
+        root = tmp_path / precision
+        assert main(["run", "model=rce", "profile=smoke", "progress=false", "threads=1",
+                     "train.parallel_seeds=2", f"precision={precision}", f"results_dir={root}"]) == 0
+        run = root / "runs" / "planar" / "rce" / "noise=0" / "seed=1"
+        assert json.loads((run / "metrics.json").read_text())["precision"] == (
+            "bf16" if precision == "auto" else "fp32")
+        logs[precision] = (run / "train_log.csv").read_text().splitlines()[1].split(",")[1]
+    assert logs["auto"] != logs["fp32"]          # the bf16 group's first epoch loss differs
+
+
 def test_device_is_checked_where_the_run_executes_not_where_a_sweep_is_submitted(tmp_path, capsys):
     if torch.cuda.is_available():
         pytest.skip("this machine has a GPU")
