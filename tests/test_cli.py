@@ -59,6 +59,8 @@ def test_smoke_run_writes_a_complete_run_directory(tmp_path, model):
     (["env.physics.goal_kappa=-1"], "planar goal_kappa must be a finite float >= 0"),
     (["env.physics.goal_kappa=abc"], "planar goal_kappa must be a finite float >= 0"),
     (["env.physics.collision_half=-2"], "planar collision_half must be a float in [0, 20) px"),
+    (["env.physics.goal_radius=-1"], "planar goal_radius must be a finite float > 0"),
+    (["env=pendulum", "env.physics.goal_angle=abc"], "pendulum goal_angle must be a finite float > 0"),
     (["env.physics.collision=overlap"], "planar collision must be one of centre_box, disc"),
     (["+env.physics.obstacle_colision_radius=0"],
      "unknown planar params ['obstacle_colision_radius']; valid: action_limit,"),

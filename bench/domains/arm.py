@@ -112,6 +112,7 @@ class Arm(MujocoDomain):
     """
 
     name = "arm"
+    goal_params = ("goal_radius",)
     state_dim = 6
     action_dim = 3
     n_frames = 2

@@ -29,15 +29,21 @@ class Domain(abc.ABC):
     n_frames: int          # 1, or 2 for domains that stack (previous, current) frames
     image_size: int        # square images: image_size x image_size pixels
 
+    goal_params: tuple[str, ...] = ()   # the params that size the noise-free goal region r_0
+
     def __init__(self, params: dict, noise: float):
         self.params = dict(params)
         self.noise = float(noise)
         kappa = self.params.get("goal_kappa", 0.0)
-        if isinstance(kappa, bool) or not isinstance(kappa, (int, float)) or not (
-                np.isfinite(kappa) and kappa >= 0):
+        if not _is_number(kappa) or not kappa >= 0:
             raise ValueError(f"{self.name} goal_kappa must be a finite float >= 0 (the goal "
                              f"region's widening per unit of noise, SPEC section 4), got {kappa!r}")
         self.kappa = float(kappa)
+        for key in self.goal_params:
+            value = self.params.get(key)
+            if not _is_number(value) or not value > 0:
+                raise ValueError(f"{self.name} {key} must be a finite float > 0 (the goal region's "
+                                 f"noise-free size), got {value!r}")
 
     # --- shapes and bounds -------------------------------------------------------------
     @property
@@ -134,6 +140,11 @@ class Domain(abc.ABC):
     def make_env(self, seed: int | None = None):
         """This domain as a dm_env.Environment (dm_control control.Environment)."""
         raise NotImplementedError(f"{self.name} has no dm_env wrapper yet")
+
+
+def _is_number(value) -> bool:
+    return (not isinstance(value, bool) and isinstance(value, (int, float))
+            and bool(np.isfinite(value)))
 
 
 def build_domain(name: str, params: dict, noise: float) -> Domain:

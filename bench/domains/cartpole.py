@@ -44,6 +44,7 @@ class Cartpole(MujocoDomain):
     """
 
     name = "cartpole"
+    goal_params = ("goal_angle", "goal_x")
     state_dim = 4
     action_dim = 1
     n_frames = 2

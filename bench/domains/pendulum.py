@@ -43,6 +43,7 @@ class Pendulum(MujocoDomain):
     """
 
     name = "pendulum"
+    goal_params = ("goal_angle",)
     state_dim = 2
     action_dim = 1
     n_frames = 2

@@ -336,6 +336,7 @@ class Planar(Domain):
     """
 
     name = "planar"
+    goal_params = ("goal_radius",)
     state_dim = 2
     action_dim = 2
     n_frames = 1
