@@ -106,3 +106,22 @@ def test_reached_counts_an_episode_that_enters_the_goal_and_leaves_it():
     assert ep.reached.all() and not ep.success.any()
     np.testing.assert_allclose(ep.final_error, np.linalg.norm(ep.states[-1] - goal, axis=1) / 2.0)
     assert (ep.final_error > 1.0).all()
+
+
+def test_the_noise_free_episode_is_the_noise_0_runs_episode(tmp_path):
+    """success_clean / plan_loss_clean: the same planner from the same start to the same goal on
+    the noise-free system, i.e. what the noise-0 run of the same seed plans."""
+    from bench.config import compose
+    from bench.runner import execute
+
+    def run(noise):
+        return execute(compose(["model=oracle", f"noise={noise}", "seed=3", "profile=quick",
+                                "record=false", "progress=false", "threads=1",
+                                f"results_dir={tmp_path}"]))
+
+    noisy, clean = run(2), run(0)
+    assert noisy["plan_loss_clean"] == clean["plan_loss"]
+    assert noisy["success_clean"] == clean["success"]
+    assert noisy["plan_loss"] != clean["plan_loss"]            # the noisy episode is another one
+    assert clean["plan_loss_clean"] == clean["plan_loss"]      # at noise 0 the two are one
+    assert noisy["episodes"]["goal"] == clean["episodes"]["goal"]
