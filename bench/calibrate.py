@@ -72,6 +72,7 @@ def thresholds(seeds: int) -> tuple[int, int]:
 
 def calibrate(cfg, seeds: int = 20) -> dict:
     from bench.domains import build_domain
+    from bench.runner import git_commit
 
     domain = build_domain(cfg.env.name, OmegaConf.to_container(cfg.env.physics), 0.0)
     runs = trajectories(cfg, seeds)
@@ -91,7 +92,7 @@ def calibrate(cfg, seeds: int = 20) -> dict:
     return {"env": cfg.env.name, "profile": cfg.profile.name, "seeds": seeds,
             "noise": noise_levels, "ladder": list(LADDER), "counts": counts,
             "kappa": good[0] if good else LADDER[-1], "criterion_met": bool(good),
-            "code": _git()}
+            "code": git_commit()}
 
 
 def markdown(result: dict) -> str:
@@ -112,16 +113,6 @@ def markdown(result: dict) -> str:
                f"no kappa up to {LADDER[-1]:g} meets the criterion at every level: kappa = "
                f"{LADDER[-1]:g}, as SPEC section 4 says")
     return "\n".join(lines + ["", verdict])
-
-
-def _git() -> str:
-    import subprocess
-
-    try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
-                              text=True, cwd=Path(__file__).parent, timeout=5).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        return ""
 
 
 def write(result: dict, results_dir: str | Path) -> Path:

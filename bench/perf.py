@@ -369,13 +369,6 @@ def run(opts: dict, stream=None) -> dict:
     return report
 
 
-def fast_bf16_here(device: str = "cpu") -> bool:
-    from bench.hardware import fast_bf16
-    import torch
-
-    return fast_bf16(torch.device(device))[0]
-
-
 def precisions_here(asked: list[str], device, say) -> list[str]:
     """The asked precisions the device can measure: bf16 only where it has fast bf16."""
     from bench.hardware import fast_bf16

@@ -458,36 +458,26 @@ def record_run(out_dir: Path, *, cfg, domain: Domain, model, test_set, episode, 
     ArtifactsFailed (carrying the files written and the reasons of the others) when any fails.
     """
     out_dir = Path(out_dir)
+    try:
+        view = build_view(domain, model, episode, trace)
+        strips = test_strips(model, test_set) if model is not None and test_set is not None else None
+    except Exception as err:  # noqa: BLE001 - optional files: any failure is reported
+        raise ArtifactsFailed({RECORDING_FILE: _reason(err), LATENT_MAP_FILE: _reason(err)}, {})
+    history = list(history or [])
+    files = {"recording": (RECORDING_FILE, lambda tmp: write_recording(
+                 tmp, cfg=cfg, domain=domain, view=view, strips=strips, history=history,
+                 episode=episode)),
+             "latent_map": (LATENT_MAP_FILE, lambda tmp: write_png(tmp, cfg=cfg, view=view,
+                                                                  episode=episode))}
     written: dict[str, str] = {}
     failed: dict[str, str] = {}
-
-    def attempt(key: str, name: str, make) -> None:
+    for key, (name, write) in files.items():
         try:
-            make()
+            atomic_write(out_dir / name, write)
             written[key] = name
         except Exception as err:  # noqa: BLE001 - an optional file: any failure is reported
             log.debug("writing %s failed", name, exc_info=True)
             failed[name] = _reason(err)
-
-    view: list[RunView] = []
-    strips: list = []
-
-    def prepare() -> None:
-        view.append(build_view(domain, model, episode, trace))
-        strips.append(test_strips(model, test_set) if model is not None and test_set is not None
-                      else None)
-
-    attempt("view", "latent map", prepare)
-    if view:
-        history = list(history or [])
-        attempt("recording", RECORDING_FILE, lambda: atomic_write(
-            out_dir / RECORDING_FILE,
-            lambda tmp: write_recording(tmp, cfg=cfg, domain=domain, view=view[0],
-                                        strips=strips[0], history=history, episode=episode)))
-        attempt("latent_map", LATENT_MAP_FILE, lambda: atomic_write(
-            out_dir / LATENT_MAP_FILE,
-            lambda tmp: write_png(tmp, cfg=cfg, view=view[0], episode=episode)))
-    written.pop("view", None)
     if failed:
         raise ArtifactsFailed(failed, written)
     return written

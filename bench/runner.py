@@ -75,12 +75,17 @@ def versions() -> dict[str, str]:
         except PackageNotFoundError:
             out[name] = "not installed"
     out["requirements_lock_sha256"] = lock_hash()
-    try:
-        out["git"] = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
-                                    text=True, cwd=Path(__file__).parent, timeout=5).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        out["git"] = ""
+    out["git"] = git_commit()
     return out
+
+
+def git_commit() -> str:
+    """The checkout's short commit ("" outside a git checkout)."""
+    try:
+        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
+                              text=True, cwd=Path(__file__).parent, timeout=5).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return ""
 
 
 def preflight(cfg) -> Path:
@@ -295,9 +300,10 @@ def _unavailable(cfg, final: Path, err: HardwareError) -> dict:
     """A run whose device or precision this machine lacks: failed, with the reason, in its
     folder (where a sweep's tables count it), before any work. A finished run there is kept."""
     done = final / "metrics.json"
-    if done.exists() and json.loads(done.read_text()).get("status") == "ok":
+    finished = json.loads(done.read_text()) if done.exists() else {}
+    if finished.get("status") == "ok":
         log.warning("%s: %s; its finished run is kept", final, err)
-        return json.loads(done.read_text())
+        return finished
     metrics = {"model": cfg.model.name, "env": cfg.env.name, "noise": float(cfg.noise),
                "seed": int(cfg.seed), "profile": cfg.profile.name, "status": "failed",
                "reason": str(err), **{k: None for k in METRIC_KEYS}, "train_seconds": 0.0,

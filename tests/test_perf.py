@@ -8,6 +8,7 @@ import pytest
 import torch
 
 from bench import perf
+from bench.hardware import fast_bf16
 
 
 def test_bad_options_say_what_is_valid():
@@ -29,7 +30,7 @@ def test_report_has_every_measured_part(tmp_path):
     finally:
         torch.set_num_threads(previous)
     written = json.loads(next(tmp_path.glob("*.json")).read_text())
-    precisions = ["fp32", "bf16"] if perf.fast_bf16_here() else ["fp32"]
+    precisions = ["fp32", "bf16"] if fast_bf16(torch.device("cpu"))[0] else ["fp32"]
     assert sorted(written["peak"]) == sorted(precisions)
     for precision in precisions:
         assert written["peak"][precision]["gflops"] == pytest.approx(
