@@ -15,8 +15,6 @@ from __future__ import annotations
 
 import copy
 import logging
-import math
-import time
 from typing import Callable, Sequence
 
 import torch
@@ -24,8 +22,7 @@ from torch import Tensor, nn
 from torch.func import functional_call, stack_module_state, vmap
 
 from bench.data import Dataset, as_float_images
-from bench.train import (BlurCurriculum, TrainingDiverged, TrainProgress, TrainResult,
-                         make_optimizer, mixed_precision)
+from bench.train import BlurCurriculum, TrainingDiverged, TrainResult, fit, make_optimizer
 from rce.latent import LatentModel
 
 log = logging.getLogger(__name__)
@@ -97,13 +94,61 @@ class SeedStack:
         return {"state": state, "param_groups": full["param_groups"]}
 
 
+class Stacked:
+    """The learner bench.train.fit drives for N seeds at once: a SeedStack, the seeds' stacked
+    datasets and their generators (each seed's own data order)."""
+
+    def __init__(self, stack: SeedStack, datasets: Sequence[Dataset],
+                 generators: Sequence[torch.Generator], device: torch.device):
+        self.stack, self.generators, self.device = stack, list(generators), device
+        self.n_seeds, self.net = len(self.generators), stack.base.model
+        resident = [d.resident(device) for d in datasets]
+        self.x = torch.stack([d.x for d in resident])                    # [S, N, C, H, W]
+        self.u = torch.stack([d.u for d in resident])
+        self.x_next = torch.stack([d.x_next for d in resident])
+        self.n = self.x.shape[1]
+        self.seed_axis = torch.arange(self.n_seeds, device=device)[:, None]
+
+    def begin_epoch(self, epoch: int, epochs: int) -> None:
+        self.stack.begin_epoch(epoch, epochs)
+
+    def batches(self, batch_size: int):
+        order = torch.stack([torch.randperm(self.n, generator=g) for g in self.generators]).to(self.device)
+        for lo in range(0, self.n, batch_size):
+            idx = order[:, lo : lo + batch_size]                         # [S, B]
+            yield {"x": as_float_images(self.x[self.seed_axis, idx]), "u": self.u[self.seed_axis, idx],
+                   "x_next": as_float_images(self.x_next[self.seed_axis, idx])}
+
+    def step(self, batch):
+        return self.stack.step(batch)                                   # [S], {name: [S]}
+
+    def state(self, histories: list[list[dict]], epoch: int, seconds: float) -> dict:
+        """The stacked state of all seeds (a killed group resumes from it)."""
+        return {"params": {k: v.detach().clone() for k, v in self.stack.params.items()},
+                "optimizer": copy.deepcopy(self.stack.opt.state_dict()),
+                "generators": [g.get_state() for g in self.generators],
+                "torch_rng": torch.get_rng_state(), "histories": [[dict(r) for r in h] for h in histories],
+                "epoch": int(epoch), "seconds": float(seconds)}
+
+    def load(self, state: dict) -> list[list[dict]]:
+        with torch.no_grad():
+            for k in self.stack.names:
+                self.stack.params[k].copy_(state["params"][k])
+        self.stack.opt.load_state_dict(state["optimizer"])
+        for g, saved in zip(self.generators, state["generators"]):
+            g.set_state(saved)
+        torch.set_rng_state(state["torch_rng"])
+        return [[dict(r) for r in h] for h in state["histories"]]
+
+
 def train_parallel(models: Sequence[LatentModel], datasets: Sequence[Dataset],
                    generators: Sequence[torch.Generator], *, epochs: int, batch_size: int,
                    lr: float, weight_decay: float, device: torch.device, progress: bool = True,
                    checkpoint_every: int = 0, save_state: Callable[[dict], None] | None = None,
                    resume: dict | None = None, curriculum: BlurCurriculum = BlurCurriculum(),
                    precision: str = "fp32") -> list[TrainResult | TrainingDiverged]:
-    """Train models[i] on datasets[i] in the order drawn from generators[i], all at once.
+    """Train models[i] on datasets[i] in the order drawn from generators[i], all at once, in
+    bench.train.fit's epoch loop.
 
     Returns one entry per seed: its TrainResult (history, seconds, final_state in the sequential
     trainer's format, so the run's checkpoint.pt is the same kind of file), or the
@@ -117,71 +162,12 @@ def train_parallel(models: Sequence[LatentModel], datasets: Sequence[Dataset],
     sizes = {len(d) for d in datasets}
     if len(sizes) != 1:
         raise ValueError(f"the seeds' datasets differ in size ({sorted(sizes)}); they must match")
-    n = sizes.pop()
     stack = SeedStack(models, lr=lr, weight_decay=weight_decay, device=device)
-    names, params, opt = stack.names, stack.params, stack.opt
-    resident = [d.resident(device) for d in datasets]
-    x = torch.stack([d.x for d in resident])                    # [S, N, C, H, W]
-    u = torch.stack([d.u for d in resident])
-    x_next = torch.stack([d.x_next for d in resident])
-    seed_axis = torch.arange(n_seeds, device=device)[:, None]
-    histories: list[list[dict]] = [[] for _ in range(n_seeds)]
-    diverged: dict[int, TrainingDiverged] = {}
-    first_epoch, elapsed_before = 0, 0.0
-    if resume is not None:
-        with torch.no_grad():
-            for k in names:
-                params[k].copy_(resume["params"][k])
-        opt.load_state_dict(resume["optimizer"])
-        for g, state in zip(generators, resume["generators"]):
-            g.set_state(state)
-        torch.set_rng_state(resume["torch_rng"])
-        histories = [[dict(r) for r in h] for h in resume["histories"]]
-        first_epoch, elapsed_before = int(resume["epoch"]), float(resume["seconds"])
-        log.info("resuming %d seeds' training at epoch %d/%d", n_seeds, first_epoch, epochs)
-    start = time.perf_counter() - elapsed_before
-    meter = TrainProgress(f"train x{n_seeds} seeds", epochs, math.ceil(n / batch_size),
-                          first_epoch, progress)
-    try:
-        with mixed_precision(stack.base.model, precision):
-            for epoch in range(first_epoch, epochs):
-                stack.begin_epoch(epoch, epochs)
-                order = torch.stack([torch.randperm(n, generator=g) for g in generators]).to(device)
-                sums: dict[str, Tensor] = {}
-                n_batches = 0
-                for lo in range(0, n, batch_size):
-                    idx = order[:, lo : lo + batch_size]                 # [S, B]
-                    batch = {"x": as_float_images(x[seed_axis, idx]), "u": u[seed_axis, idx],
-                             "x_next": as_float_images(x_next[seed_axis, idx])}
-                    loss, terms = stack.step(curriculum.apply(batch, epoch))   # [S], {name: [S]}
-                    for k, v in {"loss": loss, **terms}.items():
-                        sums[k] = sums.get(k, 0.0) + v.detach()
-                    n_batches += 1
-                    meter.batch(epoch, lambda: float(sums["loss"].mean()) / n_batches)
-                seconds = time.perf_counter() - start
-                means = {k: (v / n_batches).tolist() for k, v in sums.items()}  # one host sync/epoch
-                for i in range(n_seeds):
-                    if i in diverged:
-                        continue
-                    row = {k: float(v[i]) for k, v in means.items()}
-                    if not all(math.isfinite(v) for v in row.values()):
-                        diverged[i] = TrainingDiverged(epoch, histories[i][-1] if histories[i] else None,
-                                                       histories[i])
-                        log.warning("seed %d of %d: loss not finite at epoch %d", i, n_seeds, epoch)
-                        continue
-                    histories[i].append({"epoch": epoch, **row, "seconds": seconds})
-                if len(diverged) == n_seeds:
-                    break
-                live = [h[-1]["loss"] for i, h in enumerate(histories) if i not in diverged and h]
-                if live:
-                    meter.epoch_end(epoch, sum(live) / len(live))
-                if (save_state is not None and checkpoint_every > 0
-                        and (epoch + 1) % checkpoint_every == 0):
-                    save_state(_group_state(params, opt, generators, histories, epoch + 1,
-                                            seconds))
-    finally:
-        meter.close()
-    seconds = time.perf_counter() - start
+    learner = Stacked(stack, datasets, generators, device)
+    histories, diverged, seconds = fit(
+        learner, epochs=epochs, batch_size=batch_size, progress=progress, resume=resume,
+        checkpoint_every=checkpoint_every, save_state=save_state, curriculum=curriculum,
+        precision=precision, desc=f"train x{n_seeds} seeds")
     results: list[TrainResult | TrainingDiverged] = []
     with torch.no_grad():
         for i, model in enumerate(models):
@@ -199,10 +185,3 @@ def train_parallel(models: Sequence[LatentModel], datasets: Sequence[Dataset],
                                   "epoch": int(epochs), "seconds": float(seconds)}
             results.append(result)
     return results
-
-
-def _group_state(params, opt, generators, histories, epoch: int, seconds: float) -> dict:
-    return {"params": {k: v.detach().clone() for k, v in params.items()},
-            "optimizer": copy.deepcopy(opt.state_dict()), "generators": [g.get_state() for g in generators],
-            "torch_rng": torch.get_rng_state(), "histories": [[dict(r) for r in h] for h in histories],
-            "epoch": int(epoch), "seconds": float(seconds)}

@@ -1,4 +1,5 @@
-"""The one trainer: it only calls `model.begin_epoch` and `model.loss(batch) -> (loss, terms)`."""
+"""The one trainer: `fit`, the epoch loop, drives one seed (OneSeed) or several stacked
+(bench.parallel.Stacked); models only give `begin_epoch` and `loss(batch) -> (loss, terms)`."""
 from __future__ import annotations
 
 import csv
@@ -160,35 +161,117 @@ def train(model: LatentModel, data: Dataset, *, epochs: int, batch_size: int, lr
     `curriculum` blurs the training batches of the first epochs (BlurCurriculum). precision
     bf16: the networks' matmuls and convolutions in bf16 under autocast, everything else fp32
     (rce.latent.LatentModel.forward_net); the model leaves in fp32 for evaluation and planning.
+    The epochs are bench.train.fit's, the loop the parallel-seeds trainer uses too.
     """
-    opt = make_optimizer(model.parameters(), lr=lr, weight_decay=weight_decay, device=device)
-    data = data.resident(device)
-    n = len(data)
-    result = TrainResult()
+    learner = OneSeed(model, data, generator, lr=lr, weight_decay=weight_decay, device=device)
+    model.train()
+    try:
+        histories, diverged, seconds = fit(
+            learner, epochs=epochs, batch_size=batch_size, progress=progress, resume=resume,
+            checkpoint_every=checkpoint_every, save_state=save_state, curriculum=curriculum,
+            precision=precision, desc="train")
+    finally:
+        model.eval()
+    if diverged:
+        raise diverged[0]
+    result = TrainResult(history=histories[0], seconds=seconds)
+    result.final_state = learner.state(histories, epochs, seconds)
+    return result
+
+
+class OneSeed:
+    """One model and its Adam: what `fit` drives for a single seed (bench.parallel.Stacked is
+    the same for several). A learner has n_seeds, net (the module autocast applies to),
+    begin_epoch, batches, step, state and load."""
+
+    n_seeds = 1
+
+    def __init__(self, model: LatentModel, data: Dataset, generator: torch.Generator, *,
+                 lr: float, weight_decay: float, device: torch.device):
+        self.net, self.generator, self.device = model, generator, device
+        self.opt = make_optimizer(model.parameters(), lr=lr, weight_decay=weight_decay,
+                                  device=device)
+        self.data = data.resident(device)
+        self.n = len(self.data)
+
+    def begin_epoch(self, epoch: int, epochs: int) -> None:
+        self.net.begin_epoch(epoch, epochs)
+
+    def batches(self, batch_size: int):
+        """The epoch's mini-batches, in an order drawn from the seed's generator."""
+        order = torch.randperm(self.n, generator=self.generator)
+        for lo in range(0, self.n, batch_size):
+            yield self.data.batch(order[lo : lo + batch_size], self.device)
+
+    def step(self, batch) -> tuple[torch.Tensor, dict]:
+        return train_step(self.net.loss, self.opt, batch)
+
+    def state(self, histories: list[list[dict]], epoch: int, seconds: float) -> dict:
+        return training_state(self.net, self.opt, self.generator, histories[0], epoch, seconds)
+
+    def load(self, state: dict) -> list[list[dict]]:
+        """A training_state back into the model, Adam and generators; returns the histories."""
+        self.net.load_state_dict(state["model"])
+        self.opt.load_state_dict(state["optimizer"])
+        self.generator.set_state(state["generator"])
+        torch.set_rng_state(state["torch_rng"])
+        return [[dict(row) for row in state["history"]]]
+
+
+def fit(learner, *, epochs: int, batch_size: int, progress: bool, resume: dict | None,
+        checkpoint_every: int, save_state: Callable[[dict], None] | None,
+        curriculum: BlurCurriculum, precision: str,
+        desc: str) -> tuple[list[list[dict]], dict[int, TrainingDiverged], float]:
+    """The epoch loop, for one seed or several stacked: each epoch the learner's batches, one
+    optimizer step each, the epoch's mean loss terms per seed (one host sync per epoch), a
+    seed whose loss is not finite set aside as diverged (the others go on), a checkpoint every
+    `checkpoint_every` epochs. Returns (histories per seed, {seed index: TrainingDiverged},
+    seconds)."""
+    histories: list[list[dict]] = [[] for _ in range(learner.n_seeds)]
     first_epoch, elapsed_before = 0, 0.0
     if resume is not None:
-        model.load_state_dict(resume["model"])
-        opt.load_state_dict(resume["optimizer"])
-        generator.set_state(resume["generator"])
-        torch.set_rng_state(resume["torch_rng"])
-        result.history = [dict(row) for row in resume["history"]]
+        histories = learner.load(resume)
         first_epoch, elapsed_before = int(resume["epoch"]), float(resume["seconds"])
         log.info("resuming training at epoch %d/%d", first_epoch, epochs)
     start = time.perf_counter() - elapsed_before
-    model.train()
-    meter = TrainProgress("train", epochs, math.ceil(n / batch_size), first_epoch, progress)
+    n_batches_per_epoch = math.ceil(learner.n / batch_size)
+    meter = TrainProgress(desc, epochs, n_batches_per_epoch, first_epoch, progress)
+    diverged: dict[int, TrainingDiverged] = {}
     try:
-        with mixed_precision(model, precision):
-            _epochs(model, opt, data, generator, result, meter, epochs=epochs,
-                    first_epoch=first_epoch, batch_size=batch_size, device=device, start=start,
-                    checkpoint_every=checkpoint_every, save_state=save_state,
-                    curriculum=curriculum)
+        with mixed_precision(learner.net, precision):
+            for epoch in range(first_epoch, epochs):
+                learner.begin_epoch(epoch, epochs)
+                sums: dict[str, torch.Tensor] = {}
+                n_batches = 0
+                for batch in learner.batches(batch_size):
+                    loss, terms = learner.step(curriculum.apply(batch, epoch))
+                    for k, v in {"loss": loss, **terms}.items():
+                        sums[k] = sums.get(k, 0.0) + v.detach()
+                    n_batches += 1
+                    meter.batch(epoch, lambda: float(sums["loss"].mean()) / n_batches)
+                seconds = time.perf_counter() - start
+                per_seed = {k: v.reshape(-1).tolist() for k, v in sums.items()}  # one host sync
+                for i in range(learner.n_seeds):
+                    if i in diverged:
+                        continue
+                    row = {k: v[i] / n_batches for k, v in per_seed.items()}
+                    if not all(math.isfinite(v) for v in row.values()):
+                        diverged[i] = TrainingDiverged(epoch, histories[i][-1] if histories[i]
+                                                       else None, histories[i])
+                        if learner.n_seeds > 1:
+                            log.warning("seed %d of %d: loss not finite at epoch %d", i,
+                                        learner.n_seeds, epoch)
+                        continue
+                    histories[i].append({"epoch": epoch, **row, "seconds": seconds})
+                if len(diverged) == learner.n_seeds:
+                    break
+                live = [h[-1]["loss"] for i, h in enumerate(histories) if i not in diverged]
+                meter.epoch_end(epoch, sum(live) / len(live))
+                if save_state is not None and checkpoint_every > 0 and (epoch + 1) % checkpoint_every == 0:
+                    save_state(learner.state(histories, epoch + 1, seconds))
     finally:
         meter.close()
-    result.seconds = time.perf_counter() - start
-    result.final_state = training_state(model, opt, generator, result.history, epochs, result.seconds)
-    model.eval()
-    return result
+    return histories, diverged, time.perf_counter() - start
 
 
 @contextmanager
@@ -199,33 +282,6 @@ def mixed_precision(model: LatentModel, precision: str):
         yield
     finally:
         model.autocast_dtype = None
-
-
-def _epochs(model, opt, data, generator, result, meter, *, epochs, first_epoch, batch_size, device,
-            start, checkpoint_every, save_state, curriculum) -> None:
-    """The epochs first_epoch .. epochs-1 of `train`, appending to result.history."""
-    n = len(data)
-    for epoch in range(first_epoch, epochs):
-        model.begin_epoch(epoch, epochs)
-        order = torch.randperm(n, generator=generator)
-        sums: dict[str, torch.Tensor] = {}
-        n_batches = 0
-        for lo in range(0, n, batch_size):
-            batch = curriculum.apply(data.batch(order[lo : lo + batch_size], device), epoch)
-            loss, terms = train_step(model.loss, opt, batch)
-            for k, v in {"loss": loss, **terms}.items():
-                sums[k] = sums.get(k, 0.0) + v.detach()
-            n_batches += 1
-            meter.batch(epoch, lambda: float(sums["loss"]) / n_batches)
-        row = {k: float(v) / n_batches for k, v in sums.items()}  # one host sync per epoch
-        if not all(math.isfinite(v) for v in row.values()):
-            raise TrainingDiverged(epoch, result.history[-1] if result.history else None,
-                                   result.history)
-        row = {"epoch": epoch, **row, "seconds": time.perf_counter() - start}
-        result.history.append(row)
-        meter.epoch_end(epoch, row["loss"])
-        if save_state is not None and checkpoint_every > 0 and (epoch + 1) % checkpoint_every == 0:
-            save_state(training_state(model, opt, generator, result.history, epoch + 1, row["seconds"]))
 
 
 def make_optimizer(params, *, lr: float, weight_decay: float, device: torch.device) -> torch.optim.Adam:
