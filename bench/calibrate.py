@@ -72,7 +72,7 @@ def thresholds(seeds: int) -> tuple[int, int]:
 
 def calibrate(cfg, seeds: int = 20) -> dict:
     from bench.domains import build_domain
-    from bench.runner import git_commit
+    from bench.rundirs import git_commit
 
     domain = build_domain(cfg.env.name, OmegaConf.to_container(cfg.env.physics), 0.0)
     runs = trajectories(cfg, seeds)

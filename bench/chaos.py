@@ -11,7 +11,6 @@ metrics (timings aside). Exit code 0 on pass, 1 on a difference.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import random
 import signal
@@ -20,6 +19,8 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+from bench import rundirs
 
 TIMING_KEYS = ("train_seconds", "plan_seconds", "data_seconds", "versions", "files")
 
@@ -48,9 +49,9 @@ def killed_sweep(results: Path, overrides: list[str], after: float) -> None:
 
 def runs(results: Path) -> dict[str, dict]:
     out = {}
-    for path in sorted((results / "runs").rglob("metrics.json")):
-        metrics = json.loads(path.read_text())
-        out[str(path.parent.relative_to(results))] = {k: v for k, v in metrics.items()
+    for folder in rundirs.run_folders(results):
+        metrics = rundirs.load_metrics(folder.path)
+        out[str(folder.path.relative_to(results))] = {k: v for k, v in metrics.items()
                                                       if k not in TIMING_KEYS}
     return out
 
@@ -75,7 +76,7 @@ def main(argv: list[str] | None = None) -> int:
               flush=True)
     run_sweep(work / "killed", overrides)
     killed = runs(work / "killed")
-    partial = sorted(str(p) for p in (work / "killed" / "runs").rglob("*.partial"))
+    partial = sorted(str(p) for p in rundirs.runs_root(work / "killed").rglob("*" + rundirs.PARTIAL))
     missing, extra = sorted(set(reference) - set(killed)), sorted(set(killed) - set(reference))
     differ = sorted(k for k in set(reference) & set(killed) if reference[k] != killed[k])
     failed = sorted(k for k, m in killed.items() if m.get("status") != "ok")

@@ -105,13 +105,6 @@ def cmd_sweep(args: list[str]) -> int:
     except (ConfigError, ValueError) as err:
         raise UsageError(one_paragraph(err)) from None
     _check_grid(plan)
-    if plan.conflicts:
-        example = plan.conflicts[0].path(plan.results_dir)
-        other = (sweep.read_metrics(example) or {}).get("profile")
-        raise UsageError(
-            f"{sweep.plural(len(plan.conflicts), 'run')} of this grid finished with another profile "
-            f"(e.g. {example}: profile {other}), and a run directory holds one run; move them away, "
-            f"pass results_dir=PATH for this profile's runs, or overwrite=true to redo them")
     print(plan.describe(), flush=True)
     if plan.profile == "paper" and plan.todo:
         quick = [o for o in overrides if override_key(o) != "profile"] + ["profile=quick"]
@@ -217,6 +210,7 @@ def cmd_calibrate(args: list[str]) -> int:
 
 def cmd_compare(args: list[str]) -> int:
     """`rce-bench compare RESULTS_A RESULTS_B [env=NAME]`: two folders' cells side by side."""
+    from bench import rundirs
     from bench.compare import compare
 
     folders = [a for a in args if "=" not in a]
@@ -224,7 +218,7 @@ def cmd_compare(args: list[str]) -> int:
     if len(folders) != 2 or set(opts) - {"env"}:
         raise UsageError("usage: rce-bench compare RESULTS_A RESULTS_B [env=NAME]")
     for folder in folders:
-        if not (Path(folder) / "runs").is_dir():
+        if not rundirs.runs_root(folder).is_dir():
             raise UsageError(f"{folder!r} holds no runs/ folder (give two results_dir folders)")
     try:
         print(compare(*folders, env=opts.get("env")))
@@ -240,31 +234,40 @@ def cmd_list(args: list[str]) -> int:
 
 
 def cmd_record(args: list[str]) -> int:
-    from bench.recording import cmd_record as record
+    from bench.replay import cmd_record as record
 
     return record(args)
 
 
 def cmd_view(args: list[str]) -> int:
-    from bench.recording import cmd_view as view
+    from bench.replay import cmd_view as view
 
     return view(args)
 
 
 def cmd_figure(args: list[str]) -> int:
-    """rce-bench figure3 ENV [results_dir=PATH]: the paper's Figure 3 from the runs that exist."""
+    """rce-bench figure3 ENV [results_dir=PATH] [profile=NAME]: the paper's Figure 3 from the
+    runs that exist (of one profile: NAME, else the only one there is)."""
     from pathlib import Path as _Path
 
     from bench.figures import figure3
 
     envs = [a for a in args if "=" not in a]
     opts = dict(a.split("=", 1) for a in args if "=" in a)
-    if len(envs) != 1 or set(opts) - {"results_dir"}:
-        raise UsageError(f"usage: rce-bench figure3 ENV [results_dir=PATH]; ENV one of: "
+    if len(envs) != 1 or set(opts) - {"results_dir", "profile"}:
+        raise UsageError(f"usage: rce-bench figure3 ENV [results_dir=PATH] [profile=NAME]; ENV one of: "
                          f"{', '.join(group_options('env'))}")
     if envs[0] not in group_options("env"):
         raise UsageError(f"unknown env {envs[0]!r}; valid: {', '.join(group_options('env'))}")
-    print(figure3(_Path(opts.get("results_dir", "results")), envs[0]))
+    if "profile" in opts and opts["profile"] not in group_options("profile"):
+        raise UsageError(f"unknown profile {opts['profile']!r}; valid: "
+                         f"{', '.join(group_options('profile'))}")
+    try:
+        out = figure3(_Path(opts.get("results_dir", "results")), envs[0],
+                      profile=opts.get("profile"))
+    except ValueError as err:
+        raise UsageError(str(err)) from None
+    print(out)
     return 0
 
 

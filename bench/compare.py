@@ -22,13 +22,13 @@ LABELS = {"recon_loss": "recon", "pred_loss": "pred", "plan_loss": "planning los
 
 
 def cells(results_dir: str | Path, env: str | None) -> pd.DataFrame:
-    """Finished runs' values: one row per (env, model, noise, seed), one column per metric,
+    """Finished runs' values: one row per (env, model, noise, profile, seed), one column per metric,
     plus the precision the runs were made in."""
     frame = collect(results_dir)
     frame = frame[(frame["status"] == "ok") & frame["metric"].isin(METRICS)]
     if env:
         frame = frame[frame["env"] == env]
-    wide = frame.pivot_table(index=["env", "model", "noise", "seed", "precision"],
+    wide = frame.pivot_table(index=["env", "model", "noise", "profile", "seed", "precision"],
                              columns="metric", values="value", aggfunc="first").reset_index()
     if "success" in wide:
         wide["success"] = 100 * wide["success"]
@@ -38,7 +38,7 @@ def cells(results_dir: str | Path, env: str | None) -> pd.DataFrame:
 def compare(dir_a: str | Path, dir_b: str | Path, env: str | None = None) -> str:
     """The markdown table of A against B (see the module docstring)."""
     a, b = cells(dir_a, env), cells(dir_b, env)
-    keys = ["env", "model", "noise"]
+    keys = ["env", "model", "noise", "profile"]     # runs of one profile compared with the same
     groups_a, groups_b = dict(list(a.groupby(keys))), dict(list(b.groupby(keys)))
     shared = sorted(set(groups_a) & set(groups_b),
                     key=lambda k: (k[0], k[2], list(MODEL_LABELS).index(k[1])
@@ -54,7 +54,9 @@ def compare(dir_a: str | Path, dir_b: str | Path, env: str | None = None) -> str
     outside = total = 0
     for key in shared:
         rows_a, rows_b = groups_a[key], groups_b[key]
-        out = [key[0], f"{key[2]:g}", MODEL_LABELS.get(key[1], key[1]),
+        several = len({k[3] for k in shared}) > 1
+        out = [f"{key[0]} [{key[3]}]" if several else key[0], f"{key[2]:g}",
+               MODEL_LABELS.get(key[1], key[1]),
                f"{len(rows_a)} / {len(rows_b)}"]
         for metric in METRICS:
             va = rows_a[metric].dropna() if metric in rows_a else pd.Series(dtype=float)

@@ -6,14 +6,13 @@ from the run's checkpoint (the lowest seed that has one), so the figure needs no
 """
 from __future__ import annotations
 
-import json
 import logging
-import re
 from pathlib import Path
 
 import numpy as np
 import torch
 
+from bench import rundirs
 from bench.io import atomic_write
 
 log = logging.getLogger(__name__)
@@ -23,28 +22,28 @@ CELL_INCHES, DPI = 3.2, 100
 PROBE_SEED, PROBE_STEPS, PROBE_HOLD = 3, 24, 4
 
 
-def noise_levels(results_dir: Path, env: str, models=FIGURE3_MODELS) -> list[float]:
-    """Every noise level that has a run folder for one of `models` (none: [0.0])."""
-    levels = set()
-    for model in models:
-        for d in (Path(results_dir) / "runs" / env / model).glob("noise=*"):
-            try:
-                levels.add(float(d.name.split("=", 1)[1]))
-            except ValueError:
-                continue
-    return sorted(levels) or [0.0]
+def figure_runs(results_dir: Path, env: str, profile: str | None = None,
+                models=FIGURE3_MODELS) -> list[rundirs.RunFolder]:
+    """The finished runs of `models` on env, of one profile: `profile`, else the only profile
+    there is (ValueError naming them where there are several)."""
+    folders = [f for m in models for f in rundirs.run_folders(results_dir, env=env, model=m,
+                                                               profile=profile)]
+    profiles = sorted({f.profile for f in folders})
+    if len(profiles) > 1:
+        raise ValueError(f"runs of several profiles exist for {env} under {results_dir}: "
+                         f"{', '.join(profiles)}; choose one with profile=NAME")
+    return folders
 
 
-def cell_run(results_dir: Path, env: str, model: str, noise: float) -> Path | None:
-    """The lowest seed of (env, model, noise) whose run directory holds a checkpoint."""
-    from bench.config import noise_label
+def noise_levels(folders: list[rundirs.RunFolder]) -> list[float]:
+    """Every noise level with a run (none: [0.0])."""
+    return sorted({f.noise for f in folders}) or [0.0]
 
-    folder = Path(results_dir) / "runs" / env / model / f"noise={noise_label(noise)}"
-    seeds = []
-    for d in folder.glob("seed=*"):
-        match = re.fullmatch(r"seed=(\d+)", d.name)
-        if match and (d / "checkpoint.pt").is_file() and (d / "config.yaml").is_file():
-            seeds.append((int(match.group(1)), d))
+
+def cell_run(folders: list[rundirs.RunFolder], model: str, noise: float) -> Path | None:
+    """The lowest seed of (model, noise) whose run directory holds a checkpoint and config."""
+    seeds = [(f.seed, f.path) for f in folders if f.model == model and f.noise == noise
+             and rundirs.has_checkpoint(f.path) and rundirs.has_config(f.path)]
     return min(seeds)[1] if seeds else None
 
 
@@ -88,7 +87,8 @@ def _draw_cell(ax, run_dir: Path) -> str:
     """One cell: the run's latent map, its encoded probe trajectory and the model's prediction
     of it. Returns the cell's caption."""
     from bench.recording import (PLANNED_RGB, Projection, frame_limits, mpl_rgb, encode_states,
-                                 load_run, map_colors, map_states)
+                                 map_colors, map_states)
+    from bench.replay import load_run
 
     run = load_run(run_dir)
     states = map_states(run.domain)
@@ -105,12 +105,11 @@ def _draw_cell(ax, run_dir: Path) -> str:
     ax.plot(pred[:, 0], pred[:, 1], color=mpl_rgb(PLANNED_RGB), lw=1.3, ls="--", label="predicted")
     frame_limits(ax, [pts[keep], enc])   # a prediction that runs off is cut at the map's frame
     caption = f"seed {int(run.cfg.seed)}"
-    metrics = run_dir / "metrics.json"
-    if metrics.is_file():
+    m = rundirs.read_metrics(run_dir)
+    if m is not None:
         try:
-            m = json.loads(metrics.read_text())
             caption += f" · plan {m['plan_loss']:.2f} · success {100 * m['success']:.0f}%"
-        except (OSError, ValueError, KeyError, TypeError):
+        except (KeyError, TypeError):
             pass
     if proj.is_pca:
         caption += f" · PCA {100 * proj.explained:.0f}%"
@@ -123,20 +122,22 @@ def _draw_missing(ax, why: str = "missing") -> None:
     ax.set_facecolor("0.95")
 
 
-def figure3(results_dir: Path, env: str, out: Path | None = None) -> Path:
+def figure3(results_dir: Path, env: str, out: Path | None = None,
+            profile: str | None = None) -> Path:
     """results/figures/figure3_<env>.png: rows E2C, RCE; one column per noise level with runs.
 
     A cell is the lowest seed with a checkpoint, re-encoded (the map: its lattice of true
     states, coloured like the recordings; black: the encoded probe trajectory; dashed: the
     model's open-loop prediction of it from its first latent). A cell with no such run is
-    drawn empty and labelled "missing".
+    drawn empty and labelled "missing". The runs are of one profile (figure_runs).
     """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
     results_dir = Path(results_dir)
     out = Path(out) if out is not None else results_dir / "figures" / f"figure3_{env}.png"
-    levels = noise_levels(results_dir, env)
+    folders = figure_runs(results_dir, env, profile)
+    levels = noise_levels(folders)
     rows = len(FIGURE3_MODELS)
     fig = Figure(figsize=(CELL_INCHES * len(levels) + 0.6, CELL_INCHES * rows + 0.5), dpi=DPI)
     FigureCanvasAgg(fig)
@@ -146,7 +147,7 @@ def figure3(results_dir: Path, env: str, out: Path | None = None) -> Path:
             ax = axes[i, j]
             ax.set_xticks([])
             ax.set_yticks([])
-            run_dir = cell_run(results_dir, env, model, noise)
+            run_dir = cell_run(folders, model, noise)
             if run_dir is None:
                 _draw_missing(ax)
                 caption = "no run with a checkpoint"

@@ -42,6 +42,8 @@ import time
 from datetime import date
 from pathlib import Path
 
+from bench import rundirs
+
 PARTS = ("peak", "train", "parallel", "plan", "data", "e2e")
 ENVS = ("planar", "pendulum", "cartpole", "arm")
 PRECISIONS = ("fp32", "bf16")
@@ -263,10 +265,7 @@ def bench_e2e(profile: str, device: str, threads: int, precision: str = "fp32") 
         t0 = time.perf_counter()
         out = subprocess.run(cmd, capture_output=True, text=True)
         seconds = time.perf_counter() - t0
-        metrics = {}
-        path = Path(tmp) / "runs" / "planar" / "rce" / "noise=0" / "seed=0" / "metrics.json"
-        if path.exists():
-            metrics = json.loads(path.read_text())
+        metrics = rundirs.read_metrics(rundirs.run_path(tmp, profile, "planar", "rce", 0.0, 0)) or {}
     return {"profile": profile, "precision": precision, "wall_seconds": seconds,
             "returncode": out.returncode,
             **{k: metrics.get(k) for k in ("train_seconds", "plan_seconds", "data_seconds",

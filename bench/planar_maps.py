@@ -56,25 +56,20 @@ def quadrant(s: np.ndarray) -> np.ndarray:
 
 
 def _run(run: Path) -> None:
-    from omegaconf import OmegaConf
-
+    from bench import rundirs
     from bench.data import load_or_generate
-    from bench.domains import build_domain
     from bench.evaluate import latent_means
-    from bench.models import MODELS, build_model
+    from bench.models import MODELS
     from bench.config import derived_sizes
-    from bench.runner import load_checkpoint, plan_episode
+    from bench.replay import load_run
+    from bench.runner import plan_episode
 
-    cfg = OmegaConf.load(run / "config.yaml")
-    device = torch.device("cpu")
-    domain = build_domain(cfg.env.name, OmegaConf.to_container(cfg.env.physics), cfg.noise)
-    model = build_model(cfg, domain, device)
+    loaded = load_run(run)
+    cfg, domain, model, device = loaded.cfg, loaded.domain, loaded.model, loaded.device
     print(run)
     if model is not None:
-        model.load_state_dict(load_checkpoint(run / "checkpoint.pt")["model"])
-        model.eval()
         test = load_or_generate(domain, derived_sizes(cfg).n_test, cfg.seed, "test",
-                                Path(cfg.results_dir) / "cache")
+                                rundirs.cache_dir(loaded.results_root))
         z, s = latent_means(model, test, device).double().numpy(), test.s.numpy()
         edges, means, winding = ring_profile(z, s)
         print(f"  latent_r2 per coordinate (row, col): {np.round(per_coordinate_r2(z, s), 3).tolist()}")
@@ -91,6 +86,7 @@ def _run(run: Path) -> None:
 def _data(results_dir: Path, seed: int, noise: float) -> None:
     from omegaconf import OmegaConf
 
+    from bench import rundirs
     from bench.config import compose
     from bench.data import load_or_generate
     from bench.domains import build_domain
@@ -99,7 +95,7 @@ def _data(results_dir: Path, seed: int, noise: float) -> None:
 
     cfg = compose(["env=planar", f"noise={noise}"])
     domain = build_domain("planar", OmegaConf.to_container(cfg.env.physics), noise)
-    data = load_or_generate(domain, int(cfg.env.n_train), seed, "train", results_dir / "cache")
+    data = load_or_generate(domain, int(cfg.env.n_train), seed, "train", rundirs.cache_dir(results_dir))
     s, s_next = data.s.numpy(), data.s_next.numpy()
     rejected = np.abs(s_next - s).sum(1) == 0
     targets, mask = eigenmap(data, int(cfg.env.n_z))

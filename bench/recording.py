@@ -5,15 +5,12 @@ by the true state, with the planning episode's executed and planned latent traje
 Both files are written offline (a rerun RecordingStream saved to disk, a matplotlib Figure on an
 Agg canvas): nothing here spawns a viewer, starts a server or opens a window.
 
-    rce-bench record <run dir>   regenerate a run's recording and PNG from its checkpoint
-    rce-bench view <run dir>     open the recording in the rerun viewer (or say how to)
+`rce-bench record` and `view` (bench.replay) rebuild a finished run and call this module.
 """
 from __future__ import annotations
 
-import csv
 import logging
 import os
-import subprocess
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,8 +18,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from bench import rundirs
 from bench.domains.base import Domain
-from bench.io import atomic_write, atomic_write_json
+from bench.io import atomic_write
 
 log = logging.getLogger(__name__)
 
@@ -295,7 +293,7 @@ def write_recording(path: Path, *, cfg, domain: Domain, view: RunView, strips: d
     import rerun as rr
 
     loss_keys = [k for k in (history[0] if history else {}) if k not in ("epoch", "seconds")]
-    run_id = f"{cfg.env.name}/{cfg.model.name}/noise={float(cfg.noise):g}/seed={cfg.seed}"
+    run_id = rundirs.run_id(cfg)
     # one application (so one default layout) per env and model; one recording per run
     rec = rr.RecordingStream(f"rce-bench-{cfg.env.name}-{cfg.model.name}", recording_id=run_id,
                              send_properties=False)
@@ -483,158 +481,7 @@ def record_run(out_dir: Path, *, cfg, domain: Domain, model, test_set, episode, 
     return written
 
 
-# --- rebuilding a finished run ----------------------------------------------------------------
-@dataclass
-class LoadedRun:
-    """A finished run rebuilt from its directory: config, domain, model (None if not learned)."""
-
-    path: Path
-    cfg: object
-    domain: Domain
-    model: object
-    checkpoint: dict | None
-    device: torch.device
-
-    @property
-    def results_root(self) -> Path:
-        """results/ of runs/<env>/<model>/noise=<n>/seed=<s>/: found from the path, not the
-        config's results_dir (relative to wherever the run was started)."""
-        return self.path.parents[4]
-
-
-def _usage_error(message: str) -> Exception:
-    from bench.config import UsageError
-
-    return UsageError(message)
-
-
-def load_config(path: Path):
-    """The run's resolved config.yaml laid over the typed schema (defaults fill keys the run's
-    version of the code did not have)."""
-    from omegaconf import OmegaConf
-
-    from bench.config import Config
-
-    base = OmegaConf.structured(Config)
-    OmegaConf.set_struct(base, False)
-    return OmegaConf.merge(base, OmegaConf.load(path))
-
-
-def load_run(path: Path, device: str | torch.device = "cpu") -> LoadedRun:
-    """Rebuild a run from config.yaml and checkpoint.pt; UsageError when it is not a run dir
-    or its checkpoint is missing or unreadable."""
-    from omegaconf import OmegaConf
-    from omegaconf.errors import OmegaConfBaseException
-
-    from bench.domains import build_domain
-    from bench.models import MODELS, build_model
-
-    path = Path(path).resolve()
-    config = path / "config.yaml"
-    if not path.is_dir() or not config.is_file():
-        raise _usage_error(f"{str(path)!r} is not a run directory (no config.yaml); a run "
-                           f"directory is results/runs/<env>/<model>/noise=<level>/seed=<s>/")
-    try:
-        cfg = load_config(config)
-        entry = MODELS.get(cfg.model.name)
-        domain = build_domain(cfg.env.name, OmegaConf.to_container(cfg.env.physics), cfg.noise)
-        model = build_model(cfg, domain, torch.device(device))
-    except (OmegaConfBaseException, ValueError, KeyError, OSError) as err:
-        raise _usage_error(f"cannot rebuild the run in {str(path)!r} from its config.yaml: "
-                           f"{err}") from None
-    checkpoint = None
-    if entry.learned:
-        ckpt = path / "checkpoint.pt"
-        if not ckpt.is_file():
-            raise _usage_error(f"{str(path)!r} has no checkpoint.pt (the run failed or is not "
-                               f"finished); rerun it with `rce-bench run ...`")
-        try:
-            checkpoint = torch.load(ckpt, map_location=torch.device(device), weights_only=True)
-            model.load_state_dict(checkpoint["model"])
-        except Exception as err:  # noqa: BLE001 - torch raises many types for a damaged file
-            first_line = str(err).splitlines()[0] if str(err) else ""
-            raise _usage_error(f"checkpoint {str(ckpt)!r} is unreadable or does not fit the run's "
-                               f"model ({type(err).__name__}: {first_line})") from None
-        model.eval()
-    return LoadedRun(path, cfg, domain, model, checkpoint, torch.device(device))
-
-
-def read_history(path: Path) -> list[dict]:
-    """train_log.csv as the trainer's history rows (epoch int, the rest float)."""
-    if not path.is_file():
-        return []
-    rows = []
-    with open(path, newline="") as f:
-        for row in csv.DictReader(f):
-            try:
-                rows.append({k: int(v) if k == "epoch" else float(v) for k, v in row.items()})
-            except (TypeError, ValueError):
-                continue
-    return rows
-
-
-def planning_generator(run: LoadedRun) -> torch.Generator:
-    """The run's torch.Generator as the planner found it.
-
-    The runner seeds one generator with the run's seed, lets the trainer draw one permutation of
-    the training set per epoch from it, then hands it to the policy (the iLQR's random initial
-    actions). A checkpoint that saved the state (key "plan_generator") is used as it is; else
-    the trainer's draws are replayed.
-    """
-    from bench.config import derived_sizes
-
-    generator = torch.Generator().manual_seed(int(run.cfg.seed))
-    if run.checkpoint is None:
-        return generator
-    if "plan_generator" in run.checkpoint:
-        generator.set_state(run.checkpoint["plan_generator"].cpu())
-        return generator
-    n_train = derived_sizes(run.cfg).n_train
-    for _ in range(int(run.checkpoint.get("epoch", run.cfg.profile.epochs))):
-        torch.randperm(n_train, generator=generator)
-    return generator
-
-
-def replan(run: LoadedRun, generator: torch.Generator):
-    """The run's planning episode again, exactly as the runner made it: (EpisodeResult, trace)."""
-    from bench.models import MODELS
-    from bench.episodes import plan_episode
-
-    return plan_episode(run.cfg, run.domain, MODELS.get(run.cfg.model.name), run.model,
-                        generator, run.device)
-
-
-def record_from_checkpoint(path: Path) -> tuple[dict, object]:
-    """Regenerate a finished run's recording and PNG without training: (files, episode)."""
-    from bench.config import derived_sizes
-    from bench.data import load_or_generate
-
-    run = load_run(path)
-    test_set = None
-    if run.model is not None:
-        sizes = derived_sizes(run.cfg)
-        test_set = load_or_generate(run.domain, sizes.n_test, int(run.cfg.seed), "test",
-                                    run.results_root / "cache")
-    episode, trace = replan(run, planning_generator(run))
-    files = record_run(run.path, cfg=run.cfg, domain=run.domain, model=run.model,
-                       test_set=test_set, episode=episode, trace=trace,
-                       history=read_history(run.path / "train_log.csv"))
-    return files, episode
-
-
-def _run_dir_from_args(args: list[str]) -> Path:
-    if not args:
-        raise _usage_error("give a run directory (results/runs/<env>/<model>/noise=<n>/seed=<s>) "
-                           "or the run's overrides (model=rce env=planar noise=2 seed=0 ...)")
-    key = args[0].partition("=")[0]
-    if len(args) == 1 and ("=" not in args[0] or "/" in key or Path(args[0]).exists()):
-        return Path(args[0])   # run paths have "=" in them too (noise=0/seed=0)
-    from bench.config import compose
-    from bench.rundirs import run_dir
-
-    return run_dir(compose(args))
-
-
+# --- the rerun command line ------------------------------------------------------------------
 def rerun_env() -> dict[str, str]:
     """The environment for the `rerun` processes this tool starts, analytics off.
 
@@ -648,64 +495,3 @@ def rerun_env() -> dict[str, str]:
 def rerun_command(*args: str) -> list[str]:
     """The rerun CLI bundled with the installed rerun-sdk (the same version that wrote the file)."""
     return [sys.executable, "-m", "rerun_cli", *args]
-
-
-def cmd_record(args: list[str]) -> int:
-    """`rce-bench record <run dir | overrides>`: recording.rrd and latent_map.png from the
-    run's checkpoint, re-planning its episode with the same seed; no training."""
-    import json
-
-    path = _run_dir_from_args(args)
-    try:
-        files, episode = record_from_checkpoint(path)
-    except ArtifactsFailed as err:
-        print(f"rce-bench: error: could not write {' and '.join(err.failed)} in {path}: {err}",
-              file=sys.stderr)
-        return 1
-    path = Path(path).resolve()
-    note = ""
-    metrics_file = path / "metrics.json"
-    if metrics_file.is_file():
-        try:
-            metrics = json.loads(metrics_file.read_text())
-        except (OSError, ValueError):
-            metrics = {}
-        ran = metrics.get("plan_loss")
-        now = float(np.mean(episode.plan_loss))
-        if ran is not None:
-            same = np.isclose(now, ran, rtol=1e-6, atol=1e-9)
-            note = (f" (episode re-planned: planning loss {now:.4f}, "
-                    f"{'as in the run' if same else f'the run had {ran:.4f}'})")
-            if not same:
-                log.warning("the re-planned episode differs from the run's: planning loss "
-                            "%.6f vs %.6f", now, ran)
-        if "artifacts_failed" in metrics:   # the files a run could not write now exist
-            metrics.pop("artifacts_failed")
-            metrics["files"] = files
-            atomic_write_json(metrics_file, metrics)
-    print(f"wrote {path / files['recording']} and {path / files['latent_map']}{note}")
-    return 0
-
-
-def cmd_view(args: list[str]) -> int:
-    """`rce-bench view <run dir | recording.rrd>`: the rerun viewer where there is a display,
-    else the command that opens it. The viewer's own server listens on 127.0.0.1 only."""
-    if len(args) != 1:
-        raise _usage_error("give one run directory (or a .rrd file) to view")
-    target = Path(args[0])
-    rrd = target if target.suffix == ".rrd" else target / RECORDING_FILE
-    if not rrd.is_file():
-        if target.is_dir() and (target / "config.yaml").is_file():
-            raise _usage_error(f"{str(target)!r} has no {RECORDING_FILE} yet; make it with "
-                               f"`rce-bench record {target}`")
-        raise _usage_error(f"{str(target)!r} is not a run directory or a .rrd recording")
-    has_display = bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
-    if not has_display:
-        print(f"no display here; on a machine with one, open the recording with\n"
-              f"    rerun {rrd}\n"
-              f"(rerun-sdk's viewer; `rerun analytics disable` turns its usage statistics off)\n"
-              f"or look at the same latent map as a picture: {rrd.parent / LATENT_MAP_FILE}")
-        return 0
-    command = rerun_command("--bind", "127.0.0.1", "--port", "auto", str(rrd))
-    log.info("opening %s in the rerun viewer", rrd)
-    return subprocess.call(command, env=rerun_env())

@@ -1,21 +1,310 @@
-"""Where a run lives: `results/runs/<env>/<model>/noise=<level>/seed=<s>/`.
+"""The results layout, and the only module that knows it.
 
-A light module (no torch, no MuJoCo), so that a sweep's parent process can name its runs'
-folders without loading either.
+    results/
+      cache/<env>/...                                   datasets (bench.data)
+      runs/<profile>/<env>/<model>/noise=<n>/seed=<s>/  one finished run (SPEC section 5):
+        config.yaml  metrics.json  checkpoint.pt  train_log.csv  recording.rrd  latent_map.png
+      runs/<profile>/<env>/<model>/noise=<n>/seed=<s>.partial/   a run being made
+      runs/<profile>/<env>/<model>/noise=<n>/seeds=<a>-<b>.group_checkpoint.pt
+
+Before 2026-12-16 a run lived at `runs/<env>/<model>/noise=<n>/seed=<s>/` (no profile level,
+LEGACY). Such runs are still read where they are: tables, figures, `record` and a sweep's
+"already done" all find them (a run's profile is in its metrics.json); new runs are written
+only in the new layout, and where a run exists in both, the new one counts.
+
+Light at import (no torch, no MuJoCo): a sweep's parent process names its runs' folders
+without loading either; checkpoints load torch when they are read or written.
 """
 from __future__ import annotations
 
+import json
+import logging
+import platform
+import re
+import subprocess
+from dataclasses import dataclass
 from pathlib import Path
 
 from bench.config import noise_label
+from bench.io import atomic_write, atomic_write_json, atomic_write_text
+
+log = logging.getLogger(__name__)
+
+METRICS, CONFIG, CHECKPOINT, TRAIN_LOG = "metrics.json", "config.yaml", "checkpoint.pt", "train_log.csv"
+PARTIAL = ".partial"
+_NOISE, _SEED = re.compile(r"noise=(.+)"), re.compile(r"seed=(\d+)")
 
 
-def run_path(results_dir: str | Path, env: str, model: str, noise: float, seed: int) -> Path:
-    """The folder of one (env, model, noise, seed) under results_dir."""
-    return (Path(results_dir) / "runs" / env / model / f"noise={noise_label(noise)}"
+@dataclass(frozen=True)
+class RunFolder:
+    """A run's folder and what its path says (a LEGACY path has no profile: None, or the one
+    its metrics.json names, as run_folders fills it in)."""
+    path: Path
+    results_dir: Path
+    profile: str | None
+    env: str
+    model: str
+    noise: float
+    seed: int
+    legacy: bool = False
+
+
+def run_path(results_dir: str | Path, profile: str, env: str, model: str, noise: float,
+             seed: int) -> Path:
+    """The folder of one (profile, env, model, noise, seed) under results_dir."""
+    return (runs_root(results_dir) / profile / env / model / f"noise={noise_label(noise)}"
+            / f"seed={int(seed)}")
+
+
+def legacy_run_path(results_dir: str | Path, env: str, model: str, noise: float, seed: int) -> Path:
+    """Where the same run lived before the profile level (read only)."""
+    return (runs_root(results_dir) / env / model / f"noise={noise_label(noise)}"
             / f"seed={int(seed)}")
 
 
 def run_dir(cfg) -> Path:
     """The folder of the run a config describes."""
-    return run_path(cfg.results_dir, cfg.env.name, cfg.model.name, cfg.noise, cfg.seed)
+    return run_path(cfg.results_dir, cfg.profile.name, cfg.env.name, cfg.model.name, cfg.noise,
+                    cfg.seed)
+
+
+def run_id(cfg) -> str:
+    """The run's path below runs/, as a name (a recording's id)."""
+    return run_dir(cfg).relative_to(runs_root(cfg.results_dir)).as_posix()
+
+
+def stage_dir(final: Path) -> Path:
+    """Where a run is built before it is renamed to `final`."""
+    return final.with_name(final.name + PARTIAL)
+
+
+def group_checkpoint(first_run: Path, seeds: list[int]) -> Path:
+    """A parallel-seeds group's training state, beside its seeds' run folders."""
+    return first_run.with_name(f"seeds={seeds[0]}-{seeds[-1]}.group_checkpoint.pt")
+
+
+def cache_dir(results_dir: str | Path) -> Path:
+    return Path(results_dir) / "cache"
+
+
+def runs_root(results_dir: str | Path) -> Path:
+    """runs/ under results_dir: every run folder is below it."""
+    return Path(results_dir) / "runs"
+
+
+def parse(path: str | Path) -> RunFolder | None:
+    """What a run folder's path says (either layout); None for a path that is not one."""
+    path = Path(path)
+    parts = path.parts
+    if len(parts) < 5 or path.name.endswith(PARTIAL):
+        return None
+    seed, noise = _SEED.fullmatch(parts[-1]), _NOISE.fullmatch(parts[-2])
+    if not (seed and noise):
+        return None
+    try:
+        level = float(noise.group(1))
+    except ValueError:
+        return None
+    if parts[-5] == "runs":                            # runs/<env>/<model>/noise/seed
+        return RunFolder(path, path.parents[4], None, parts[-4], parts[-3], level,
+                         int(seed.group(1)), legacy=True)
+    if len(parts) >= 6 and parts[-6] == "runs":        # runs/<profile>/<env>/<model>/noise/seed
+        return RunFolder(path, path.parents[5], parts[-5], parts[-4], parts[-3], level,
+                         int(seed.group(1)))
+    return None
+
+
+def results_root(path: str | Path) -> Path:
+    """The results folder a run folder lives in (from its path, not its config's results_dir,
+    which is relative to wherever the run was started)."""
+    folder = parse(Path(path).resolve())
+    if folder is None:
+        raise ValueError(f"{str(path)!r} is not a run folder: a run folder is "
+                         f"results/runs/<profile>/<env>/<model>/noise=<level>/seed=<s>/")
+    return folder.results_dir
+
+
+def run_folders(results_dir: str | Path, *, env: str | None = None, model: str | None = None,
+                profile: str | None = None) -> list[RunFolder]:
+    """Every run folder under results_dir holding a metrics.json, in either layout (a LEGACY
+    folder's profile read from its metrics.json), filtered; where one run is in both layouts
+    only the new folder is listed. `.partial` folders are never results."""
+    root = runs_root(results_dir)
+    where = f"{env or '*'}/{model or '*'}/noise=*/seed=*/{METRICS}"
+    found: dict[tuple, RunFolder] = {}
+    for pattern in (f"{profile or '*'}/{where}", where):          # new first: it wins
+        for metrics_file in sorted(root.glob(pattern)):
+            folder = parse(metrics_file.parent)
+            if folder is None:
+                continue
+            if folder.legacy:
+                stored = (read_metrics(folder.path) or {}).get("profile")
+                if stored is None or (profile is not None and stored != profile):
+                    continue
+                folder = RunFolder(folder.path, folder.results_dir, stored, folder.env,
+                                   folder.model, folder.noise, folder.seed, legacy=True)
+            found.setdefault((folder.profile, folder.env, folder.model, folder.noise,
+                              folder.seed), folder)
+    return sorted(found.values(), key=lambda f: (f.profile, f.env, f.model, f.noise, f.seed))
+
+
+def existing_run(results_dir: str | Path, profile: str, env: str, model: str, noise: float,
+                 seed: int) -> Path:
+    """The folder holding this run's metrics.json: the new path, else a LEGACY folder whose
+    metrics.json names this profile, else the new path (where the run is to be made)."""
+    path = run_path(results_dir, profile, env, model, noise, seed)
+    if (path / METRICS).exists():
+        return path
+    old = legacy_run_path(results_dir, env, model, noise, seed)
+    if (read_metrics(old) or {}).get("profile") == profile:
+        return old
+    return path
+
+
+def existing_run_of(cfg) -> Path:
+    return existing_run(cfg.results_dir, cfg.profile.name, cfg.env.name, cfg.model.name,
+                        cfg.noise, cfg.seed)
+
+
+# --- the files of a run ------------------------------------------------------------------------
+
+def read_metrics(run: str | Path) -> dict | None:
+    """A run's metrics.json; None where it is missing or unreadable."""
+    try:
+        return json.loads((Path(run) / METRICS).read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def load_metrics(run: str | Path) -> dict:
+    """A run's metrics.json; OSError / ValueError where it is missing or unreadable."""
+    return json.loads((Path(run) / METRICS).read_text())
+
+
+def write_metrics(run: str | Path, metrics: dict) -> None:
+    atomic_write_json(Path(run) / METRICS, metrics)
+
+
+def metrics_stamp(run: str | Path) -> int | None:
+    """metrics.json's modification time (ns), None where there is none: a sweep's progress
+    sees a run finish when it changes."""
+    try:
+        return (Path(run) / METRICS).stat().st_mtime_ns
+    except OSError:
+        return None
+
+
+def write_config(run: str | Path, cfg) -> None:
+    """The run's resolved config as config.yaml."""
+    from omegaconf import OmegaConf
+
+    atomic_write_text(Path(run) / CONFIG, OmegaConf.to_yaml(cfg, resolve=True))
+
+
+def read_config(run: str | Path):
+    """config.yaml as written (no schema): what a finished run's identity is compared on."""
+    from omegaconf import OmegaConf
+
+    return OmegaConf.load(Path(run) / CONFIG)
+
+
+def load_config(run: str | Path):
+    """The run's resolved config.yaml laid over the typed schema (defaults fill keys the run's
+    version of the code did not have): the one way to read a run's config back."""
+    from omegaconf import OmegaConf
+
+    from bench.config import Config
+
+    base = OmegaConf.structured(Config)
+    OmegaConf.set_struct(base, False)
+    return OmegaConf.merge(base, read_config(run))
+
+
+def has_config(run: str | Path) -> bool:
+    return (Path(run) / CONFIG).is_file()
+
+
+def has_checkpoint(run: str | Path) -> bool:
+    return (Path(run) / CHECKPOINT).is_file()
+
+
+def write_train_log(run: str | Path, text: str) -> None:
+    atomic_write_text(Path(run) / TRAIN_LOG, text)
+
+
+def train_log(run: str | Path) -> Path:
+    return Path(run) / TRAIN_LOG
+
+
+class CheckpointError(ValueError):
+    """A checkpoint file cannot be read (truncated, altered, or not a checkpoint)."""
+
+
+def save_checkpoint(path: str | Path, state: dict) -> None:
+    """A training state, atomically: a run's checkpoint.pt or a group's checkpoint file."""
+    import torch
+
+    atomic_write(Path(path), lambda tmp: torch.save(state, tmp))
+
+
+def load_checkpoint(path: str | Path, map_location="cpu") -> dict:
+    """A checkpoint written by save_checkpoint (a run folder: its checkpoint.pt); tensors and
+    plain containers only (no code)."""
+    import torch
+
+    path = Path(path)
+    if path.is_dir():
+        path = path / CHECKPOINT
+    try:
+        return torch.load(path, map_location=map_location, weights_only=True)
+    except Exception as err:  # noqa: BLE001 - zip, pickle and EOF errors all mean "unreadable"
+        raise CheckpointError(f"checkpoint {str(path)!r} is unreadable ({type(err).__name__}: "
+                              f"{str(err).splitlines()[0] if str(err) else 'no detail'}); delete "
+                              f"it, or pass bad_checkpoint=restart to start the run afresh") from None
+
+
+def checkpoint_path(run: str | Path) -> Path:
+    return Path(run) / CHECKPOINT
+
+
+# --- versions (metrics.json "versions") -----------------------------------------------------------
+
+# every distribution that can change a run's numbers or its files
+VERSIONED = ("torch", "numpy", "mujoco", "dm-control", "dm-env", "hydra-core", "omegaconf",
+             "rerun-sdk", "pandas", "scipy", "gymnasium", "matplotlib", "rce-bench")
+LOCK_FILE = Path(__file__).resolve().parent.parent / "requirements.lock"
+
+
+def lock_hash(path: Path = LOCK_FILE) -> str:
+    """sha256 of the lock file the install came from ("" where the checkout has none)."""
+    import hashlib
+
+    try:
+        return hashlib.sha256(path.read_bytes()).hexdigest()
+    except OSError:
+        return ""
+
+
+def versions() -> dict[str, str]:
+    """Python, each VERSIONED distribution as installed ("not installed" where absent), the
+    lock file's hash and the checkout's git commit."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    out = {"python": platform.python_version()}
+    for name in VERSIONED:
+        try:
+            out[name] = version(name)
+        except PackageNotFoundError:
+            out[name] = "not installed"
+    out["requirements_lock_sha256"] = lock_hash()
+    out["git"] = git_commit()
+    return out
+
+
+def git_commit() -> str:
+    """The checkout's short commit ("" outside a git checkout)."""
+    try:
+        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
+                              text=True, cwd=Path(__file__).parent, timeout=5).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return ""

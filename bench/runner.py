@@ -1,21 +1,17 @@
 """One run = (model, env, noise, seed): data, training, evaluation, planning, outputs.
 
-run_dir (bench.rundirs) and plan_episode (bench.episodes) are re-exported for the callers that
-know them from here.
+plan_episode (bench.episodes) is re-exported for the callers that know it from here.
 
-Everything a run writes goes first into `<run dir>.partial/`, each file atomically, and the
-folder is renamed to its fixed path `results/runs/<env>/<model>/noise=<level>/seed=<s>/` only
-when the run is complete (status ok or failed), so a kill never leaves a run that looks done.
+Everything a run writes goes first into its stage folder (bench.rundirs.stage_dir), each file
+atomically, and the folder is renamed to the run's fixed path (bench.rundirs.run_dir) only when
+the run is complete (status ok or failed), so a kill never leaves a run that looks done.
 """
 from __future__ import annotations
 
 import copy
-import json
 import logging
 import os
-import platform
 import shutil
-import subprocess
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -33,11 +29,14 @@ from bench.eigenmap import eigenmap, fit_encoder_to
 from bench.episodes import plan_episode
 from bench.hardware import HardwareError, resolve_device, resolve_precision
 from bench.evaluate import latent_means, linear_r2, prediction_losses
-from bench.io import atomic_write, atomic_write_json, atomic_write_text, check_writable
+from bench.io import check_writable
 from bench.models import MODELS, build_model
 from bench.parallel import train_parallel
 from bench.recording import ArtifactsFailed, record_run
-from bench.rundirs import run_dir
+from bench.rundirs import (CheckpointError, cache_dir, checkpoint_path, existing_run_of,
+                           group_checkpoint, has_config, load_checkpoint, read_config, read_metrics, run_dir,
+                           save_checkpoint, stage_dir, versions, write_config, write_metrics,
+                           write_train_log)
 from bench.stages import stage
 from bench.train import BlurCurriculum, TrainingDiverged, history_csv, train
 
@@ -45,47 +44,6 @@ log = logging.getLogger(__name__)
 
 METRIC_KEYS = ("recon_loss", "pred_loss", "plan_loss", "success", "reached", "final_goal_error",
                "success_strict", "time_in_goal", "success_clean", "plan_loss_clean", "latent_r2")
-
-
-# every distribution that can change a run's numbers or its files (metrics.json "versions")
-VERSIONED = ("torch", "numpy", "mujoco", "dm-control", "dm-env", "hydra-core", "omegaconf",
-             "rerun-sdk", "pandas", "scipy", "gymnasium", "matplotlib", "rce-bench")
-LOCK_FILE = Path(__file__).resolve().parent.parent / "requirements.lock"
-
-
-def lock_hash(path: Path = LOCK_FILE) -> str:
-    """sha256 of the lock file the install came from ("" where the checkout has none)."""
-    import hashlib
-
-    try:
-        return hashlib.sha256(path.read_bytes()).hexdigest()
-    except OSError:
-        return ""
-
-
-def versions() -> dict[str, str]:
-    """Python, each VERSIONED distribution as installed ("not installed" where absent), the
-    lock file's hash and the checkout's git commit."""
-    from importlib.metadata import PackageNotFoundError, version
-
-    out = {"python": platform.python_version()}
-    for name in VERSIONED:
-        try:
-            out[name] = version(name)
-        except PackageNotFoundError:
-            out[name] = "not installed"
-    out["requirements_lock_sha256"] = lock_hash()
-    out["git"] = git_commit()
-    return out
-
-
-def git_commit() -> str:
-    """The checkout's short commit ("" outside a git checkout)."""
-    try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
-                              text=True, cwd=Path(__file__).parent, timeout=5).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        return ""
 
 
 def preflight(cfg) -> Path:
@@ -144,7 +102,7 @@ def execute(cfg) -> dict:
                     _eigenmap_start(run, train_set)
                 result = train(run.model, train_set, device=run.device, generator=run.generator,
                                resume=run.resume, **training_options(cfg),
-                               save_state=lambda state: save_checkpoint(run.stage / "checkpoint.pt",
+                               save_state=lambda state: save_checkpoint(checkpoint_path(run.stage),
                                                                         state))
             with stage("evaluate", run.stage):
                 _evaluate(run, result)
@@ -193,7 +151,7 @@ def _execute_group(runs: list, todo: list[_Run]) -> list[dict]:
     with stage("train", todo[0].stage):
         seeds = _seeds(todo)
         # beside the seeds' run folders, not in a stage: a stage holds one run's files
-        ckpt = todo[0].final.with_name(f"seeds={seeds[0]}-{seeds[-1]}.group_checkpoint.pt")
+        ckpt = group_checkpoint(todo[0].final, seeds)
         resume = _group_resume(ckpt, todo)
         datasets = [_load_data(r) for r in todo]
         if resume is None:
@@ -263,16 +221,17 @@ def _begin(cfg) -> _Run | dict:
         return _unavailable(cfg, final, err)
     if note:
         log.info("%s", note)
-    if (final / "metrics.json").exists() and not cfg.overwrite:
-        metrics = json.loads((final / "metrics.json").read_text())
+    existing = existing_run_of(cfg)    # the run's folder, or its folder in the old layout
+    metrics = read_metrics(existing) if not cfg.overwrite else None
+    if metrics is not None:
         if metrics.get("status") == "ok":
-            if _results_key(OmegaConf.load(final / "config.yaml")) != _results_key(cfg):
+            if _results_key(read_config(existing)) != _results_key(cfg):
                 raise ValueError(
-                    f"{final} holds a finished run made with another config (profile "
+                    f"{existing} holds a finished run made with another config (profile "
                     f"{metrics.get('profile')!r}, precision {metrics.get('precision', 'fp32')!r}; "
                     f"this one {cfg.profile.name!r}, {cfg.precision!r}); pass overwrite=true to "
                     f"replace it, or results_dir=PATH to keep both")
-            log.info("already done: %s (overwrite=true to redo)", final)
+            log.info("already done: %s (overwrite=true to redo)", existing)
             return metrics
     torch.set_num_threads(cfg.threads or os.cpu_count() or 1)
     torch.manual_seed(cfg.seed)
@@ -285,12 +244,12 @@ def _begin(cfg) -> _Run | dict:
                      "versions": versions(), "sizes": sizes.__dict__, "precision": cfg.precision,
                      "parallel_seeds": int(cfg.train.parallel_seeds) if entry.learned else 1}
     model = build_model(cfg, domain, device)   # raises on bad model.params: before any write
-    stage = final.with_name(final.name + ".partial")
+    stage = stage_dir(final)
     resume = _resume_state(stage, cfg)
     if resume is None and stage.exists():
         shutil.rmtree(stage)
     stage.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(stage / "config.yaml", OmegaConf.to_yaml(cfg, resolve=True))
+    write_config(stage, cfg)
     return _Run(cfg=cfg, final=final, stage=stage, domain=domain, entry=entry, model=model,
                 generator=torch.Generator().manual_seed(cfg.seed), device=device, sizes=sizes,
                 metrics=metrics, resume=resume)
@@ -299,18 +258,18 @@ def _begin(cfg) -> _Run | dict:
 def _unavailable(cfg, final: Path, err: HardwareError) -> dict:
     """A run whose device or precision this machine lacks: failed, with the reason, in its
     folder (where a sweep's tables count it), before any work. A finished run there is kept."""
-    done = final / "metrics.json"
-    finished = json.loads(done.read_text()) if done.exists() else {}
+    existing = existing_run_of(cfg)
+    finished = read_metrics(existing) or {}
     if finished.get("status") == "ok":
-        log.warning("%s: %s; its finished run is kept", final, err)
+        log.warning("%s: %s; its finished run is kept", existing, err)
         return finished
     metrics = {"model": cfg.model.name, "env": cfg.env.name, "noise": float(cfg.noise),
                "seed": int(cfg.seed), "profile": cfg.profile.name, "status": "failed",
                "reason": str(err), **{k: None for k in METRIC_KEYS}, "train_seconds": 0.0,
                "plan_seconds": 0.0, "data_seconds": 0.0, "versions": versions()}
     final.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(final / "config.yaml", OmegaConf.to_yaml(cfg, resolve=True))
-    atomic_write_json(final / "metrics.json", metrics)
+    write_config(final, cfg)
+    write_metrics(final, metrics)
     log.error("%s: %s", final, err)
     return metrics
 
@@ -318,7 +277,7 @@ def _unavailable(cfg, final: Path, err: HardwareError) -> dict:
 def _load_data(run: _Run):
     """The run's training set (returned) and held-out set (kept on the run), timed."""
     t0 = time.perf_counter()
-    cache = Path(run.cfg.results_dir) / "cache"
+    cache = cache_dir(run.cfg.results_dir)
     train_set = load_or_generate(run.domain, run.sizes.n_train, run.cfg.seed, "train", cache)
     run.test_set = load_or_generate(run.domain, run.sizes.n_test, run.cfg.seed, "test", cache)
     run.metrics["data_seconds"] = time.perf_counter() - t0
@@ -350,7 +309,7 @@ def _evaluate(run: _Run, result) -> None:
     metrics.update(prediction_losses(run.model, test_set, run.device))
     metrics["latent_r2"] = linear_r2(latent_means(run.model, test_set, run.device), torch.as_tensor(
         domain.regression_features(test_set.s.numpy())))  # (cos, sin) for angles
-    save_checkpoint(run.stage / "checkpoint.pt", result.final_state)
+    save_checkpoint(checkpoint_path(run.stage), result.final_state)
 
 
 def _plan_run(run: _Run) -> None:
@@ -369,8 +328,8 @@ def _finish(run: _Run) -> dict:
     """Recording, log and metrics into the stage, then the stage renamed to the run's path."""
     if run.cfg.record:
         _record(run)
-    atomic_write_text(run.stage / "train_log.csv", history_csv(run.history))
-    atomic_write_json(run.stage / "metrics.json", run.metrics)
+    write_train_log(run.stage, history_csv(run.history))
+    write_metrics(run.stage, run.metrics)
     if run.final.exists():
         shutil.rmtree(run.final)
     os.replace(run.stage, run.final)
@@ -393,24 +352,6 @@ def _record(run: _Run) -> None:
                     "; ".join(err.failed.values()), run.final)
 
 
-class CheckpointError(ValueError):
-    """A checkpoint file cannot be read (truncated, altered, or not a checkpoint)."""
-
-
-def save_checkpoint(path: Path, state: dict) -> None:
-    atomic_write(path, lambda tmp: torch.save(state, tmp))
-
-
-def load_checkpoint(path: Path) -> dict:
-    """A checkpoint written by save_checkpoint; tensors and plain containers only (no code)."""
-    try:
-        return torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as err:  # noqa: BLE001 - zip, pickle and EOF errors all mean "unreadable"
-        raise CheckpointError(f"checkpoint {str(path)!r} is unreadable ({type(err).__name__}: "
-                              f"{str(err).splitlines()[0] if str(err) else 'no detail'}); delete "
-                              f"it, or pass bad_checkpoint=restart to start the run afresh") from None
-
-
 def _results_key(cfg) -> str:
     """The part of the config that determines a run's results (not threads, progress, ...),
     the resolved precision included (a run from before precision existed was fp32)."""
@@ -421,10 +362,10 @@ def _results_key(cfg) -> str:
 
 def _resume_state(stage: Path, cfg) -> dict | None:
     """The training state to resume from: a killed run's last checkpoint, if it is this run's."""
-    ckpt, conf = stage / "checkpoint.pt", stage / "config.yaml"
-    if not (ckpt.exists() and conf.exists()):
+    ckpt = checkpoint_path(stage)
+    if not (ckpt.exists() and has_config(stage)):
         return None
-    if _results_key(OmegaConf.load(conf)) != _results_key(cfg):
+    if _results_key(read_config(stage)) != _results_key(cfg):
         log.info("discarding %s: it was started with another config", stage)
         return None
     try:

@@ -11,7 +11,6 @@ status ok, and builds each run in `<run dir>.partial/`, renamed only when comple
 """
 from __future__ import annotations
 
-import json
 import os
 import signal
 import sys
@@ -22,7 +21,7 @@ from pathlib import Path
 from typing import TextIO
 
 from bench.config import CONF_DIR, noise_label
-from bench.rundirs import run_path
+from bench import rundirs
 
 # Rough seconds per run, used for a (profile, env, model) until runs of that profile and env have
 # finished here (their measured train + plan + data seconds then replace these). All on this
@@ -51,14 +50,21 @@ STARTUP_SECONDS = 10.0   # a sweep's workers importing torch and mujoco (2-core 
 
 @dataclass(frozen=True)
 class RunKey:
-    """One run of a grid: where it lives is fixed by these four (bench.rundirs.run_path)."""
+    """One run of a grid: where it lives is fixed by these four and the sweep's profile
+    (bench.rundirs.run_path)."""
     env: str
     model: str
     noise: float
     seed: int
 
-    def path(self, results_dir: str | Path) -> Path:
-        return run_path(results_dir, self.env, self.model, self.noise, self.seed)
+    def path(self, results_dir: str | Path, profile: str) -> Path:
+        """Where the run is written."""
+        return rundirs.run_path(results_dir, profile, self.env, self.model, self.noise, self.seed)
+
+    def existing(self, results_dir: str | Path, profile: str) -> Path:
+        """Where the run is read: its path, or its folder in the layout before the profile level."""
+        return rundirs.existing_run(results_dir, profile, self.env, self.model, self.noise,
+                                    self.seed)
 
 
 @dataclass
@@ -70,7 +76,6 @@ class Plan:
     results_dir: str
     runs: list[RunKey]
     done: list[RunKey] = field(default_factory=list)        # status ok, this profile
-    conflicts: list[RunKey] = field(default_factory=list)   # status ok, another profile
     seconds_per_run: dict[str, float] = field(default_factory=dict)
     measured: dict[str, int] = field(default_factory=dict)  # model -> finished runs timed
     parallel: int = 1
@@ -158,13 +163,6 @@ def grid(cfg, overrides: list[str]) -> list[RunKey]:
     return list(dict.fromkeys(runs))   # the same run twice in a grid is one run
 
 
-def _stamp(run: Path) -> int | None:
-    try:
-        return (run / "metrics.json").stat().st_mtime_ns
-    except OSError:
-        return None
-
-
 def fixed_overrides(overrides: list[str]) -> list[str]:
     """The overrides that are not sweeps (`seed=0` but not `seed=0,1`): what composes the base
     config of a sweep."""
@@ -174,23 +172,16 @@ def fixed_overrides(overrides: list[str]) -> list[str]:
     return [o for o in overrides if not parser.parse_override(o).is_sweep_override()]
 
 
-def read_metrics(run: Path) -> dict | None:
-    try:
-        return json.loads((run / "metrics.json").read_text())
-    except (OSError, ValueError):
-        return None
-
-
 def plan(cfg, overrides: list[str]) -> Plan:
     """The sweep of `cfg` (composed with its hydra node) and the command line's overrides."""
     runs = grid(cfg, overrides)
     out = Plan(name=cfg.experiment.name or "sweep", env=", ".join(sorted({r.env for r in runs})),
                profile=cfg.profile.name, results_dir=str(cfg.results_dir), runs=runs)
     for run in runs:
-        metrics = read_metrics(run.path(cfg.results_dir))
+        metrics = rundirs.read_metrics(run.existing(cfg.results_dir, cfg.profile.name))
         if cfg.overwrite or not metrics or metrics.get("status") != "ok":
             continue   # to do (overwrite=true: the runner redoes every run; failed: it retries)
-        (out.done if metrics.get("profile") == cfg.profile.name else out.conflicts).append(run)
+        out.done.append(run)   # its folder is its profile's (bench.rundirs): no other profile's run
     out.seconds_per_run, out.measured = per_run_seconds(cfg, runs)
     out.parallel, out.launcher = parallel_jobs(cfg, len(out.todo))
     out.device = str(cfg.device)
@@ -204,14 +195,12 @@ def per_run_seconds(cfg, runs: list[RunKey]) -> tuple[dict[str, float], dict[str
     the rough figures above (LEARNED_SECONDS, REFERENCE_SECONDS)."""
     measured: dict[str, list[float]] = {}
     for env in {r.env for r in runs}:
-        for path in sorted((Path(cfg.results_dir) / "runs" / env).glob("*/noise=*/seed=*")):
-            if path.name.endswith(".partial"):
-                continue
-            m = read_metrics(path)
-            if m and m.get("status") == "ok" and m.get("profile") == cfg.profile.name:
+        for folder in rundirs.run_folders(cfg.results_dir, env=env, profile=cfg.profile.name):
+            m = rundirs.read_metrics(folder.path)
+            if m and m.get("status") == "ok":
                 seconds = sum(float(m.get(k) or 0.0) for k in
                               ("train_seconds", "plan_seconds", "data_seconds"))
-                measured.setdefault(m["model"], []).append(seconds)
+                measured.setdefault(folder.model, []).append(seconds)
     seconds, counts = {}, {}
     for model in {r.model for r in runs}:
         kind = [k for k in measured if (k in REFERENCE_MODELS) == (model in REFERENCE_MODELS)]
@@ -301,7 +290,8 @@ class Progress(threading.Thread):
         self.finished: dict[RunKey, str] = {r: "ok" for r in sweep.done}
         # a run to do is finished when its metrics.json is new: an older one (a failed run that
         # is being retried, a run redone with overwrite=true) does not count
-        self.initial = {r: _stamp(r.path(sweep.results_dir)) for r in sweep.todo}
+        self.initial = {r: rundirs.metrics_stamp(r.path(sweep.results_dir, sweep.profile))
+                        for r in sweep.todo}
         self.seconds: dict[str, list[float]] = {}  # model -> measured seconds of this sweep's runs
 
     def poll(self) -> bool:
@@ -310,10 +300,10 @@ class Progress(threading.Thread):
         for run, initial in self.initial.items():
             if run in self.finished:
                 continue
-            path = run.path(self.sweep.results_dir)
-            stamp = _stamp(path)
+            path = run.path(self.sweep.results_dir, self.sweep.profile)
+            stamp = rundirs.metrics_stamp(path)
             if stamp is not None and stamp != initial:
-                metrics = read_metrics(path) or {}
+                metrics = rundirs.read_metrics(path) or {}
                 self.finished[run] = metrics.get("status", "?")
                 self.seconds.setdefault(run.model, []).append(sum(
                     float(metrics.get(k) or 0.0) for k in ("train_seconds", "plan_seconds", "data_seconds")))
@@ -472,4 +462,4 @@ def launches(sweep: Plan, overrides: list[str]) -> list[list[str]]:
 
 
 def _short(run: RunKey) -> str:
-    return f"{run.model}/noise={noise_label(run.noise)}/seed={run.seed}"
+    return f"{run.model} noise {noise_label(run.noise)} seed {run.seed}"

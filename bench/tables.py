@@ -12,7 +12,6 @@ must have been made under one rule set (metrics.json "rules"), else MixedRulesEr
 """
 from __future__ import annotations
 
-import json
 import logging
 import math
 import warnings
@@ -22,6 +21,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from bench import rundirs
 from bench.config import noise_label
 from bench.io import atomic_write_text
 
@@ -58,13 +58,6 @@ class MixedRulesError(ValueError):
 
 # --- runs -> tidy frame --------------------------------------------------------------------------
 
-def run_dirs(results_dir: str | Path) -> list[Path]:
-    """Finished run directories (holding a metrics.json); `*.partial` folders are never results."""
-    root = Path(results_dir) / "runs"
-    return [p.parent for p in sorted(root.glob("*/*/noise=*/seed=*/metrics.json"))
-            if not any(part.endswith(".partial") for part in p.relative_to(root).parts)]
-
-
 def rules_label(rules: dict | None) -> str:
     """A run's rule set (metrics.json "rules") as one label, keys sorted; none: LEGACY_RULES."""
     if not rules:
@@ -83,9 +76,9 @@ def collect(results_dir: str | Path) -> pd.DataFrame:
     """Every finished run under results_dir as a tidy frame (TIDY_COLUMNS; value NaN where the
     run has no such metric, e.g. recon_loss of oracle, or any metric of a failed run)."""
     rows = []
-    for run in run_dirs(results_dir):
+    for run in (folder.path for folder in rundirs.run_folders(results_dir)):
         try:
-            m = json.loads((run / "metrics.json").read_text())
+            m = rundirs.load_metrics(run)
         except (OSError, ValueError) as err:
             log.warning("skipping %s: unreadable metrics.json (%s)", run, err)
             continue

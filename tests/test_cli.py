@@ -21,7 +21,7 @@ def test_smoke_run_writes_a_complete_run_directory(tmp_path, model):
     out = rce_bench("run", f"model={model}", "env=planar", "noise=2", "seed=3", "profile=smoke",
                     f"results_dir={tmp_path}")
     assert out.returncode == 0, out.stderr
-    run = tmp_path / "runs" / "planar" / model / "noise=2" / "seed=3"
+    run = tmp_path / "runs" / "smoke" / "planar" / model / "noise=2" / "seed=3"
     metrics = json.loads((run / "metrics.json").read_text())
     assert KEYS <= set(metrics)
     assert metrics["status"] == "ok" and metrics["model"] == model and metrics["noise"] == 2.0

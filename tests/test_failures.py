@@ -15,7 +15,7 @@ SMOKE = ["env=planar", "profile=smoke", "progress=false", "threads=1"]
 
 
 def run_folder(root, model):
-    return root / "runs" / "planar" / model / "noise=0" / "seed=0"
+    return root / "runs" / "smoke" / "planar" / model / "noise=0" / "seed=0"
 
 
 def test_a_recorder_that_fails_loses_nothing_and_says_how_to_redo_it(tmp_path, monkeypatch, capsys):

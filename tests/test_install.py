@@ -93,7 +93,7 @@ def test_the_environment_is_the_lock():
 
 
 def test_runs_record_the_versions_of_everything_that_can_change_their_numbers():
-    from bench.runner import versions
+    from bench.rundirs import versions
 
     out = versions()
     for name in ("torch", "numpy", "mujoco", "dm-control", "hydra-core", "rerun-sdk", "pandas",

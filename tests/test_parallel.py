@@ -143,7 +143,7 @@ def test_run_with_parallel_seeds_writes_each_seed(tmp_path):
     lines = [ln for ln in out.stdout.splitlines() if ln.startswith("rce planar")]
     assert [ln.split()[3] for ln in lines] == ["seed=5", "seed=6"]
     for seed in (5, 6):
-        run = tmp_path / "runs" / "planar" / "rce" / "noise=0" / f"seed={seed}"
+        run = tmp_path / "runs" / "smoke" / "planar" / "rce" / "noise=0" / f"seed={seed}"
         metrics = json.loads((run / "metrics.json").read_text())
         assert metrics["status"] == "ok" and metrics["parallel_seeds"] == 2
         assert metrics["recon_loss"] > 0 and (run / "checkpoint.pt").exists()

@@ -114,7 +114,7 @@ def test_the_precision_is_recorded_and_part_of_the_runs_identity(tmp_path, monke
               f"results_dir={tmp_path}"]
     assert main([*common, "precision=auto"]) == 0
     assert "precision auto: bf16 on cpu" in capsys.readouterr().err
-    run = tmp_path / "runs" / "planar" / "rce" / "noise=0" / "seed=0"
+    run = tmp_path / "runs" / "smoke" / "planar" / "rce" / "noise=0" / "seed=0"
     assert json.loads((run / "metrics.json").read_text())["precision"] == "bf16"
     assert main([*common, "precision=bf16"]) == 0                 # the same run: reused
     assert "already done" in capsys.readouterr().err
@@ -130,7 +130,7 @@ def test_parallel_seeds_train_in_the_precision_auto_resolved(tmp_path, monkeypat
         root = tmp_path / precision
         assert main(["run", "model=rce", "profile=smoke", "progress=false", "threads=1",
                      "train.parallel_seeds=2", f"precision={precision}", f"results_dir={root}"]) == 0
-        run = root / "runs" / "planar" / "rce" / "noise=0" / "seed=1"
+        run = root / "runs" / "smoke" / "planar" / "rce" / "noise=0" / "seed=1"
         assert json.loads((run / "metrics.json").read_text())["precision"] == (
             "bf16" if precision == "auto" else "fp32")
         logs[precision] = (run / "train_log.csv").read_text().splitlines()[1].split(",")[1]
@@ -149,7 +149,7 @@ def test_device_is_checked_where_the_run_executes_not_where_a_sweep_is_submitted
     cfg = compose(["model=rce", "profile=smoke", "device=cuda", f"results_dir={tmp_path}"])
     metrics = execute(cfg)
     assert metrics["status"] == "failed" and "no CUDA GPU is visible" in metrics["reason"]
-    saved = tmp_path / "runs" / "planar" / "rce" / "noise=0" / "seed=0" / "metrics.json"
+    saved = tmp_path / "runs" / "smoke" / "planar" / "rce" / "noise=0" / "seed=0" / "metrics.json"
     assert json.loads(saved.read_text())["status"] == "failed"
     # the local run keeps its early check
     assert main(["run", "model=rce", "profile=smoke", "device=cuda",

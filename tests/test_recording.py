@@ -20,8 +20,9 @@ from bench.figures import CELL_INCHES, DPI, FIGURE3_MODELS, figure3
 from bench.models import build_model
 from bench.policies import LatentMPCPolicy, OracleMPCPolicy
 from bench.recording import (IMAGE_STRIP, LATENT_MAP_FILE, PNG_DPI, PNG_INCHES, RECORDING_FILE,
-                             Projection, cmd_record, cmd_view, map_colors, map_states,
-                             record_run, rerun_command, rerun_env)
+                             Projection, map_colors, map_states, record_run, rerun_command,
+                             rerun_env)
+from bench.replay import cmd_record, cmd_view
 from omegaconf import OmegaConf
 
 SMOKE = ["model=rce", "env=planar", "profile=smoke"]
@@ -83,7 +84,7 @@ def finished_run(tmp_path_factory):
                           "progress=false"], capture_output=True, text=True, timeout=300,
                          env={**os.environ, "MUJOCO_GL": "egl"})
     assert out.returncode == 0, out.stderr
-    return root / "runs" / "planar" / "rce" / "noise=0" / "seed=0"
+    return root / "runs" / "smoke" / "planar" / "rce" / "noise=0" / "seed=0"
 
 
 def assert_png(path: Path, size: tuple[int, int]) -> None:
@@ -182,7 +183,7 @@ def test_record_and_view_reject_what_is_not_a_finished_run(finished_run, tmp_pat
         cmd_record([str(tmp_path)])
     with pytest.raises(UsageError, match="run directory"):
         cmd_record([])
-    broken = tmp_path / "runs" / "planar" / "rce" / "noise=0" / "seed=0"
+    broken = tmp_path / "runs" / "smoke" / "planar" / "rce" / "noise=0" / "seed=0"
     shutil.copytree(finished_run, broken)
     (broken / "checkpoint.pt").write_bytes(b"not a checkpoint")
     with pytest.raises(UsageError, match="unreadable"):
@@ -201,7 +202,7 @@ def test_record_and_view_reject_what_is_not_a_finished_run(finished_run, tmp_pat
 
 
 def test_figure3_draws_the_runs_that_exist_and_marks_the_rest_missing(finished_run, tmp_path):
-    root = finished_run.parents[4]
+    root = finished_run.parents[5]
     out = figure3(root, "planar", out=tmp_path / "figure3_planar.png")
     n_cols = 1   # only noise 0 ran; e2c has no run: its cell says "missing"
     size = ((CELL_INCHES * n_cols + 0.6) * DPI, (CELL_INCHES * len(FIGURE3_MODELS) + 0.5) * DPI)

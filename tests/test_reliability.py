@@ -15,7 +15,7 @@ RESULT_KEYS = ("recon_loss", "pred_loss", "latent_r2", "plan_loss", "success", "
 
 
 def _run_dir(root):
-    return root / "runs" / "planar" / "rce" / "noise=0" / "seed=0"
+    return root / "runs" / "smoke" / "planar" / "rce" / "noise=0" / "seed=0"
 
 
 def _log_without_time(path):
@@ -72,7 +72,7 @@ def test_diverging_loss_fails_the_run_with_its_reason(tmp_path):
     out = rce_bench("run", "model=e2c", "profile=smoke", "profile.lr=1e8", "profile.epochs=5",
                     "progress=false", f"results_dir={tmp_path}")
     assert out.returncode == 1
-    run = tmp_path / "runs" / "planar" / "e2c" / "noise=0" / "seed=0"
+    run = tmp_path / "runs" / "smoke" / "planar" / "e2c" / "noise=0" / "seed=0"
     m = json.loads((run / "metrics.json").read_text())
     assert m["status"] == "failed" and "not finite" in m["reason"]
     assert isinstance(m["failed_epoch"], int) and m["plan_loss"] is None
@@ -87,7 +87,7 @@ def test_same_config_and_seed_give_identical_data_logs_and_metrics(tmp_path):
     for name in ("a", "b"):
         out = rce_bench("run", *args, f"results_dir={tmp_path / name}")
         assert out.returncode == 0, out.stderr
-    run = ("runs", "planar", "e2c", "noise=1", "seed=4")
+    run = ("runs", "smoke", "planar", "e2c", "noise=1", "seed=4")
     ma, mb = (json.loads((tmp_path / n).joinpath(*run, "metrics.json").read_text()) for n in "ab")
     drop = ("train_seconds", "plan_seconds", "data_seconds", "files", "versions")
     assert {k: v for k, v in ma.items() if k not in drop} == {k: v for k, v in mb.items() if k not in drop}
@@ -103,7 +103,7 @@ def test_a_checkpoint_holding_code_is_refused(tmp_path):
     """weights_only loading: a checkpoint that would unpickle an arbitrary object is an error."""
     import torch
 
-    from bench.runner import CheckpointError, load_checkpoint
+    from bench.rundirs import CheckpointError, load_checkpoint
 
     path = tmp_path / "checkpoint.pt"
     torch.save({"model": {}, "payload": Exploit()}, path)

@@ -28,7 +28,7 @@ def test_smoke_run_on_each_domain(results, name, model):
     out = rce_bench("run", f"model={model}", f"env={name}", "noise=1", "seed=1", *TINY,
                     "progress=false", f"results_dir={results[name]}")
     assert out.returncode == 0, out.stderr[-3000:]
-    run = results[name] / "runs" / name / model / "noise=1" / "seed=1"
+    run = results[name] / "runs" / "smoke" / name / model / "noise=1" / "seed=1"
     metrics = json.loads((run / "metrics.json").read_text())
     assert metrics["status"] == "ok" and metrics["env"] == name and metrics["model"] == model
     for key in ("recon_loss", "pred_loss", "plan_loss", "latent_r2"):

@@ -31,7 +31,7 @@ def cli_env():
 def finished_runs(results_dir) -> dict[Path, int]:
     """metrics.json of complete run directories -> its mtime (never a *.partial folder's)."""
     runs = Path(results_dir) / "runs"
-    return {p.parent: p.stat().st_mtime_ns for p in runs.glob("*/*/noise=*/seed=*/metrics.json")
+    return {p.parent: p.stat().st_mtime_ns for p in runs.glob("*/*/*/noise=*/seed=*/metrics.json")
             if not p.parent.name.endswith(".partial")}
 
 
@@ -57,20 +57,22 @@ def test_grid_size_and_estimate_follow_the_experiment_and_profile(tmp_path):
 
 
 def test_run_key_path_is_the_runners_run_dir(tmp_path):
-    from bench.runner import run_dir
+    from bench.rundirs import run_dir
 
     cfg = compose(["experiment=table1", "model=e2c", "noise=2", "seed=3", f"results_dir={tmp_path}"])
-    assert sweep.RunKey("planar", "e2c", 2.0, 3).path(tmp_path) == run_dir(cfg)
+    assert sweep.RunKey("planar", "e2c", 2.0, 3).path(tmp_path, cfg.profile.name) == run_dir(cfg)
 
 
-def test_sweep_refuses_a_grid_holding_runs_of_another_profile(tmp_path, capsys):
-    run = sweep.RunKey("planar", "rce", 0.0, 0).path(tmp_path)
-    run.mkdir(parents=True)
-    (run / "metrics.json").write_text(json.dumps({"status": "ok", "profile": "smoke"}))
-    args = ["sweep", "experiment=table1", "profile=quick", "--dry-run", f"results_dir={tmp_path}"]
-    assert main(args) == 2
-    err = capsys.readouterr().err
-    assert "1 run of this grid finished with another profile" in err and "profile smoke" in err
+def test_another_profiles_runs_in_the_folder_are_neither_done_nor_in_the_way(tmp_path, capsys):
+    for profile in ("smoke", "quick"):
+        run = sweep.RunKey("planar", "rce", 0.0, 0).path(tmp_path, profile)
+        run.mkdir(parents=True)
+        (run / "metrics.json").write_text(json.dumps({"status": "ok", "profile": profile}))
+    args = ["sweep", "experiment=table1", "--dry-run", f"results_dir={tmp_path}"]
+    assert main([*args, "profile=paper"]) == 0
+    assert "0 already done, 320 to do" in capsys.readouterr().out
+    assert main([*args, "profile=quick"]) == 0
+    assert "1 already done, 79 to do" in capsys.readouterr().out
     assert main(["sweep", "profile=quick"]) == 2
     assert "a sweep needs an experiment" in capsys.readouterr().err
 
@@ -130,7 +132,7 @@ def test_joblib_sweep_killed_midway_and_rerun_completes_without_duplicates(tmp_p
     for run in after:
         m = json.loads((run / "metrics.json").read_text())
         assert m["status"] == "ok" and m["profile"] == "smoke"
-        assert run == sweep.RunKey(m["env"], m["model"], m["noise"], m["seed"]).path(tmp_path)
+        assert run == sweep.RunKey(m["env"], m["model"], m["noise"], m["seed"]).path(tmp_path, "smoke")
         keys.add((m["model"], m["noise"], m["seed"]))
     assert keys == {(m, n, s) for m in ("rce", "oracle", "random") for n in (0.0, 1.0) for s in (0, 1)}
 
@@ -170,7 +172,7 @@ def test_eta_counts_each_remaining_run_at_its_models_measured_time(tmp_path):
     progress = sweep.Progress(plan, stream=io.StringIO())
     assert "(estimate)" in progress.line()
     for run, seconds in ((runs[0], 150.0), (runs[1], 170.0)):   # two rce runs finish together
-        path = run.path(tmp_path)
+        path = run.path(tmp_path, "quick")
         path.mkdir(parents=True)
         (path / "metrics.json").write_text(json.dumps(
             {"status": "ok", "train_seconds": seconds - 1.0, "plan_seconds": 1.0}))

@@ -43,9 +43,11 @@ FAILED = {("e2c", 0, 3), ("e2c", 2, 1)}
 
 
 def write_run(root, model, noise, seed, values=(None,) * 4, status="ok", profile="quick",
-              env="planar", folder=None, **extra):
-    """A run's folder and metrics.json; `extra`: further keys (success_strict, rules, episodes)."""
-    run = root / "runs" / env / model / f"noise={noise:g}" / (folder or f"seed={seed}")
+              env="planar", folder=None, legacy=False, **extra):
+    """A run's folder and metrics.json; `extra`: further keys (success_strict, rules, episodes).
+    legacy: in the layout before the profile level (runs/<env>/...)."""
+    base = root / "runs" if legacy else root / "runs" / profile
+    run = base / env / model / f"noise={noise:g}" / (folder or f"seed={seed}")
     run.mkdir(parents=True)
     metrics = {"model": model, "env": env, "noise": float(noise), "seed": seed,
                "profile": profile, "status": status, "reason": None if status == "ok" else "diverged",

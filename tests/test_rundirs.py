@@ -1,0 +1,127 @@
+"""The results layout (bench.rundirs, SPEC section 5): one owner, a profile level, old runs kept."""
+from __future__ import annotations
+
+import json
+import re
+import shutil
+from pathlib import Path
+
+import pytest
+
+from bench import rundirs, sweep
+from bench.cli import compose, main
+from tests.test_tables import write_run
+
+BENCH = Path(__file__).resolve().parents[1] / "bench"
+RANDOM = ["model=random", "env=planar", "progress=false", "threads=1"]
+
+
+def test_a_run_lives_at_runs_profile_env_model_noise_seed(tmp_path):
+    path = rundirs.run_path(tmp_path, "quick", "planar", "rce", 2.0, 3)
+    assert path == tmp_path / "runs" / "quick" / "planar" / "rce" / "noise=2" / "seed=3"
+    cfg = compose(["model=e2c", "env=pendulum", "noise=0.5", "seed=1", "profile=smoke",
+                   f"results_dir={tmp_path}"])
+    assert rundirs.run_dir(cfg) == tmp_path / "runs/smoke/pendulum/e2c/noise=0.5/seed=1"
+    assert rundirs.run_id(cfg) == "smoke/pendulum/e2c/noise=0.5/seed=1"
+
+
+def test_both_layouts_parse_and_anything_else_does_not(tmp_path):
+    new = rundirs.parse(tmp_path / "runs/quick/planar/rce/noise=2/seed=3")
+    old = rundirs.parse(tmp_path / "runs/planar/rce/noise=2/seed=3")
+    assert (new.profile, new.env, new.model, new.noise, new.seed) == ("quick", "planar", "rce", 2.0, 3)
+    assert (old.profile, old.env, old.model, old.noise, old.seed) == (None, "planar", "rce", 2.0, 3)
+    assert new.results_dir == old.results_dir == tmp_path
+    for other in ("runs/quick/planar/rce/noise=2/seed=3.partial", "runs/planar/rce/noise=x/seed=3",
+                  "elsewhere/planar/rce/noise=2/seed=3", "runs/planar/rce/seed=3"):
+        assert rundirs.parse(tmp_path / other) is None, other
+    with pytest.raises(ValueError, match="is not a run folder"):
+        rundirs.results_root(tmp_path / "nowhere")
+
+
+def test_run_folders_reads_old_runs_by_their_profile_and_prefers_the_new_folder(tmp_path):
+    write_run(tmp_path, "rce", 0, 0, (1.0,) * 4, profile="quick", legacy=True)
+    write_run(tmp_path, "rce", 0, 1, (1.0,) * 4, profile="quick", legacy=True)
+    write_run(tmp_path, "rce", 0, 1, (2.0,) * 4, profile="quick")           # the same run, new
+    write_run(tmp_path, "rce", 0, 2, (3.0,) * 4, profile="smoke")
+    write_run(tmp_path, "rce", 0, 3, (3.0,) * 4, profile="quick", folder="seed=3.partial")
+    found = {(f.profile, f.seed): f for f in rundirs.run_folders(tmp_path)}
+    assert set(found) == {("quick", 0), ("quick", 1), ("smoke", 2)}
+    assert found["quick", 0].legacy and found["quick", 0].path.parents[3].name == "runs"
+    assert not found["quick", 1].legacy
+    assert rundirs.read_metrics(found["quick", 1].path)["recon_loss"] == 2.0
+    assert [f.seed for f in rundirs.run_folders(tmp_path, profile="smoke")] == [2]
+    assert rundirs.run_folders(tmp_path, env="pendulum") == []
+    # where a run is read from: the new folder, else an old one of this profile, else the new path
+    assert rundirs.existing_run(tmp_path, "quick", "planar", "rce", 0, 0) == \
+        rundirs.legacy_run_path(tmp_path, "planar", "rce", 0, 0)
+    assert rundirs.existing_run(tmp_path, "paper", "planar", "rce", 0, 0) == \
+        rundirs.run_path(tmp_path, "paper", "planar", "rce", 0, 0)
+
+
+def test_two_profiles_in_one_results_folder_never_collide(tmp_path, capsys):
+    for profile in ("smoke", "quick"):
+        assert main(["run", *RANDOM, f"profile={profile}", f"results_dir={tmp_path}"]) == 0
+    for profile in ("smoke", "quick"):
+        m = rundirs.read_metrics(rundirs.run_path(tmp_path, profile, "planar", "random", 0, 0))
+        assert m["status"] == "ok" and m["profile"] == profile
+    assert "already done" not in capsys.readouterr().err
+
+
+def test_a_finished_run_in_the_old_layout_is_reused_not_redone(tmp_path, capsys):
+    assert main(["run", *RANDOM, "profile=smoke", f"results_dir={tmp_path}"]) == 0
+    new = rundirs.run_path(tmp_path, "smoke", "planar", "random", 0, 0)
+    old = rundirs.legacy_run_path(tmp_path, "planar", "random", 0, 0)
+    old.parent.mkdir(parents=True)
+    shutil.move(new, old)                                  # as a run made before 2026-12-16
+    capsys.readouterr()
+    assert main(["run", *RANDOM, "profile=smoke", f"results_dir={tmp_path}"]) == 0
+    assert "already done" in capsys.readouterr().err and not new.exists()
+    cfg = compose(["experiment=table1", "profile=smoke", f"results_dir={tmp_path}"],
+                  hydra_node=True)
+    plan = sweep.plan(cfg, ["model=random", "noise=0", "seed=0,1"])
+    assert plan.done == [sweep.RunKey("planar", "random", 0.0, 0)] and len(plan.todo) == 1
+    # and a table finds it where it is
+    assert main(["table", "table1", "profile=smoke", f"results_dir={tmp_path}"]) == 0
+
+
+def test_a_figure_of_a_folder_with_several_profiles_asks_which(tmp_path, capsys):
+    write_run(tmp_path, "rce", 0, 0, (1.0,) * 4, profile="quick")
+    write_run(tmp_path, "rce", 0, 0, (1.0,) * 4, profile="smoke")
+    assert main(["figure3", "planar", f"results_dir={tmp_path}"]) == 2
+    err = capsys.readouterr().err
+    assert "several profiles" in err and "quick, smoke" in err and "profile=NAME" in err
+    assert main(["figure3", "planar", "profile=fast", f"results_dir={tmp_path}"]) == 2
+    assert "unknown profile 'fast'" in capsys.readouterr().err
+
+
+def test_only_rundirs_spells_the_layout():
+    """No other module builds noise= / seed= paths or names metrics.json, config.yaml or
+    checkpoint.pt as a file to open."""
+    path_piece = re.compile(r"""/\s*f?["'](noise|seed)=""")
+    file_name = re.compile(r"""["'](metrics\.json|config\.yaml|checkpoint\.pt|train_log\.csv)["']""")
+    offenders = []
+    for source in sorted(BENCH.rglob("*.py")):
+        if source.name == "rundirs.py":
+            continue
+        for n, line in enumerate(source.read_text().splitlines(), 1):
+            if path_piece.search(line) or file_name.search(line):
+                offenders.append(f"{source.relative_to(BENCH)}:{n}: {line.strip()}")
+    # conf/config.yaml is Hydra's primary config, not a run's file
+    offenders = [o for o in offenders if "CONF_DIR / \"config.yaml\"" not in o]
+    assert offenders == []
+
+
+def test_the_layout_check_catches_a_path_built_elsewhere():
+    path_piece = re.compile(r"""/\s*f?["'](noise|seed)=""")
+    assert path_piece.search('root / "runs" / env / model / f"noise={noise}"')
+    assert not path_piece.search('f"{model} noise={noise:g} kappa={kappa:g}"')   # a label
+
+
+def test_the_metrics_file_round_trips(tmp_path):
+    rundirs.write_metrics(tmp_path, {"status": "ok", "value": 1.5})
+    assert json.loads((tmp_path / rundirs.METRICS).read_text()) == {"status": "ok", "value": 1.5}
+    assert rundirs.read_metrics(tmp_path) == {"status": "ok", "value": 1.5}
+    (tmp_path / rundirs.METRICS).write_text("{truncated")
+    assert rundirs.read_metrics(tmp_path) is None
+    with pytest.raises(ValueError):
+        rundirs.load_metrics(tmp_path)
