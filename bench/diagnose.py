@@ -1,0 +1,145 @@
+"""Diagnostics that separate a learned model's errors from the planner's, for any domain.
+
+    python -m bench.diagnose RUN_DIR [RUN_DIR ...] [--steps K] [--starts N]
+
+For each finished learned run (its checkpoint, re-planned as `rce-bench record` re-plans it):
+
+1. the latent map: R^2 of the affine read-out latent -> each regression feature of the true state
+   (pendulum: cos, sin of the angle and the velocity: how the angle's circle is embedded);
+2. open-loop prediction: from N held-out start states, K true noise-free steps under random
+   actions; the model rolls its latent dynamics from the first observation's encoding with the
+   same actions, and the affine read-out of (1) turns its latents into features. Per step k the
+   feature error (RMS over starts, relative to the features' spread: 1 = no better than their
+   mean), next to the read-out of the true observations' own encodings (the floor of (1));
+3. the planning episode: the plan's actions rolled in the model from the start ("believed") against
+   the true trajectory they produced; each read out as features and compared with the goal's.
+   Believed near the goal and true far: the model is wrong. Believed far: the planner did not find
+   a plan in the model either.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch
+
+
+def affine_fit(z: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """Least-squares affine map [n_z + 1, n_f] from latents z [N, n_z] to features f [N, n_f]."""
+    design = np.concatenate([z, np.ones((len(z), 1))], axis=1)
+    coef, *_ = np.linalg.lstsq(design, f, rcond=None)
+    return coef
+
+
+def read_out(coef: np.ndarray, z: np.ndarray) -> np.ndarray:
+    return np.concatenate([z, np.ones((len(z), 1))], axis=1) @ coef
+
+
+def feature_error(coef: np.ndarray, z: np.ndarray, f: np.ndarray, spread: np.ndarray) -> float:
+    """RMS over the samples and features of (read-out of z - f) / spread: 0 exact, 1 about as
+    far as the features' own spread."""
+    return float(np.sqrt(((((read_out(coef, z) - f) / spread) ** 2).mean(0)).mean()))
+
+
+def r2_per_feature(coef: np.ndarray, z: np.ndarray, f: np.ndarray) -> np.ndarray:
+    res = ((f - read_out(coef, z)) ** 2).sum(0)
+    return 1.0 - res / np.maximum(((f - f.mean(0)) ** 2).sum(0), 1e-12)
+
+
+@torch.no_grad()
+def rollout_latents(model, z0: np.ndarray, actions: np.ndarray) -> np.ndarray:
+    """The model's latent means [K+1, N, n_z] from z0 [N, n_z] under actions [K, N, du]."""
+    z = torch.as_tensor(z0, dtype=torch.float32)
+    out = [z]
+    for u in actions:
+        z = model.step(z, torch.as_tensor(u, dtype=torch.float32))
+        out.append(z)
+    return torch.stack(out).double().numpy()
+
+
+def open_loop(domain, model, starts: np.ndarray, z0: np.ndarray, steps: int,
+              rng: np.random.Generator):
+    """From true states `starts` [N, ds], whose observations' encodings are z0 [N, n_z] (the
+    dataset's own observations: a two-frame domain's first frame pair needs the state before),
+    `steps` true noise-free steps under random actions. Returns the true states [K+1, N, ds],
+    the encodings of their observations [K+1, N, n_z] and the model's latent rollout from z0
+    [K+1, N, n_z]."""
+    from bench.recording import encode_observations, true_trajectory_obs
+
+    actions = np.stack([domain.sample_actions(rng, len(starts)) for _ in range(steps)])
+    states = [starts]
+    for u in actions:
+        states.append(domain.true_step(states[-1], u))
+    states = np.stack(states)
+    obs = true_trajectory_obs(domain, states)[1:]                 # [K, N, C, H, W]: (s_{k-1}, s_k)
+    encoded = np.stack([z0, *(encode_observations(model, o) for o in obs)])
+    return states, encoded, rollout_latents(model, z0, actions)
+
+
+def diagnose(run_dir: Path, steps: int = 10, n_starts: int = 200, out=sys.stdout) -> dict:
+    from bench import rundirs
+    from bench.config import derived_sizes
+    from bench.data import load_or_generate
+    from bench.evaluate import latent_means
+    from bench.recording import encode_states
+    from bench.replay import load_run, planning_generator, replan
+
+    run = load_run(run_dir)
+    if run.model is None:
+        raise ValueError(f"{run_dir}: not a learned model's run (nothing to diagnose)")
+    domain, model = run.domain, run.model
+    test = load_or_generate(domain, derived_sizes(run.cfg).n_test, int(run.cfg.seed), "test",
+                            rundirs.cache_dir(run.results_root))
+    z = latent_means(model, test, run.device).double().numpy()
+    features = domain.regression_features(test.s.numpy())
+    coef = affine_fit(z, features)
+    r2 = r2_per_feature(coef, z, features)
+    spread = features.std(0).clip(1e-12)
+    print(f"{run_dir}", file=out)
+    print(f"  latent_r2 per feature: {np.round(r2, 3).tolist()} (mean {r2.mean():.3f})", file=out)
+
+    rng = np.random.default_rng(int(run.cfg.seed) + 7)
+    pick = rng.choice(len(test), size=min(n_starts, len(test)), replace=False)
+    states, encoded, predicted = open_loop(domain, model, test.s.numpy()[pick], z[pick], steps, rng)
+    true_f = np.stack([domain.regression_features(s) for s in states])        # [K+1, N, n_f]
+    pred_err = [feature_error(coef, predicted[k], true_f[k], spread) for k in range(steps + 1)]
+    floor = [feature_error(coef, encoded[k], true_f[k], spread) for k in range(steps + 1)]
+    print(f"  open-loop feature error (RMS / feature std) per step 0..{steps}, {len(pick)} starts:",
+          file=out)
+    print(f"    model rollout: {np.round(pred_err, 3).tolist()}", file=out)
+    print(f"    encoder alone: {np.round(floor, 3).tolist()}", file=out)
+
+    episode, _ = replan(run, planning_generator(run))
+    believed = rollout_latents(model, encode_states(model, domain, episode.states[0]),
+                               episode.actions)                                  # [T+1, B, n_z]
+    goal_f = domain.regression_features(episode.goal)
+    believed_distance = feature_error(coef, believed[-1], goal_f, spread)
+    true_distance = float(np.sqrt(((((domain.regression_features(episode.states[-1]) - goal_f)
+                                     / spread) ** 2).mean(0)).mean()))
+    print(f"  planning episode: plan loss {float(np.mean(episode.plan_loss)):.2f}, success "
+          f"{float(np.mean(episode.success)):.2f}; distance to the goal (RMS / feature std) at T: "
+          f"believed {believed_distance:.3f}, true {true_distance:.3f}", file=out)
+    return {"latent_r2": r2.tolist(), "open_loop": pred_err, "encoder_floor": floor,
+            "believed_goal_distance": believed_distance, "true_goal_distance": true_distance}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("runs", nargs="+", type=Path)
+    parser.add_argument("--steps", type=int, default=10)
+    parser.add_argument("--starts", type=int, default=200)
+    args = parser.parse_args(argv)
+    if args.steps < 1 or args.starts < 1:
+        parser.error("--steps and --starts must be >= 1")
+    for run in args.runs:
+        diagnose(run, args.steps, args.starts)
+    return 0
+
+
+if __name__ == "__main__":
+    import os
+
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    sys.exit(main())

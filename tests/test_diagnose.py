@@ -1,0 +1,44 @@
+"""bench.diagnose: the read-out is exact where the map is affine, and a run's numbers hang together."""
+from __future__ import annotations
+
+import io
+
+import numpy as np
+import pytest
+
+from bench.cli import main
+from bench.diagnose import affine_fit, diagnose, feature_error, r2_per_feature
+
+SMOKE = ["env=pendulum", "profile=smoke", "progress=false", "threads=1", "record=false"]
+
+
+def test_an_affine_map_is_read_out_exactly():
+    rng = np.random.default_rng(0)
+    z = rng.normal(size=(200, 3))
+    f = z @ np.array([[1.0, -2.0], [0.5, 0.0], [0.0, 3.0]]) + np.array([4.0, -1.0])
+    coef = affine_fit(z, f)
+    assert np.allclose(r2_per_feature(coef, z, f), 1.0)
+    assert feature_error(coef, z, f, f.std(0)) == pytest.approx(0.0, abs=1e-9)
+    noise = rng.normal(size=f.shape) * f.std(0)        # as far off as the features' spread
+    assert feature_error(coef, z, f + noise, f.std(0)) == pytest.approx(1.0, rel=0.1)
+
+
+def test_a_runs_diagnosis_agrees_with_its_metrics(tmp_path):
+    assert main(["run", "model=rce", *SMOKE, f"results_dir={tmp_path}"]) == 0
+    run = tmp_path / "runs" / "smoke" / "pendulum" / "rce" / "noise=0" / "seed=0"
+    out = io.StringIO()
+    d = diagnose(run, steps=3, n_starts=20, out=out)
+    from bench import rundirs
+
+    metrics = rundirs.read_metrics(run)
+    assert np.mean(d["latent_r2"]) == pytest.approx(metrics["latent_r2"], abs=1e-6)
+    assert len(d["open_loop"]) == len(d["encoder_floor"]) == 4
+    assert d["open_loop"][0] == d["encoder_floor"][0]       # step 0: the same encodings
+    assert "planning episode: plan loss" in out.getvalue()
+    assert f"plan loss {metrics['plan_loss']:.2f}" in out.getvalue()   # re-planned as the run
+
+
+def test_a_run_without_a_model_is_refused(tmp_path):
+    assert main(["run", "model=random", *SMOKE, f"results_dir={tmp_path}"]) == 0
+    with pytest.raises(ValueError, match="not a learned model"):
+        diagnose(tmp_path / "runs" / "smoke" / "pendulum" / "random" / "noise=0" / "seed=0")
