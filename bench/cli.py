@@ -22,7 +22,6 @@ one-paragraph message and exit code 2, before anything is written to results/.
 """
 from __future__ import annotations
 
-import logging
 import math
 import os
 import sys

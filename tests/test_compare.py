@@ -1,5 +1,4 @@
 """`rce-bench compare`: two result folders' cells side by side, with the one-std criterion."""
-import pytest
 
 from bench.cli import main
 from bench.compare import compare

@@ -1,7 +1,6 @@
 """The coarse-to-fine training-image curriculum (bench.train.BlurCurriculum, env.blur)."""
 from __future__ import annotations
 
-import numpy as np
 import pytest
 import torch
 

@@ -1,6 +1,5 @@
 """Datasets: determinism, the cache key (noise as a float), checksums and regeneration."""
 import numpy as np
-import pytest
 import torch
 
 from bench.data import generate, load_or_generate

@@ -8,7 +8,7 @@ States are float64 numpy arrays [n, state_dim]; actions [n, action_dim]; images 
 from __future__ import annotations
 
 import abc
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
