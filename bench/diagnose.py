@@ -79,19 +79,15 @@ def open_loop(domain, model, starts: np.ndarray, z0: np.ndarray, steps: int,
 
 
 def diagnose(run_dir: Path, steps: int = 10, n_starts: int = 200, out=sys.stdout) -> dict:
-    from bench import rundirs
-    from bench.config import derived_sizes
-    from bench.data import load_or_generate
     from bench.evaluate import latent_means
     from bench.recording import encode_states
-    from bench.replay import load_run, planning_generator, replan
+    from bench.replay import load_run, planning_generator, replan, held_out_set
 
     run = load_run(run_dir)
     if run.model is None:
         raise ValueError(f"{run_dir}: not a learned model's run (nothing to diagnose)")
     domain, model = run.domain, run.model
-    test = load_or_generate(domain, derived_sizes(run.cfg).n_test, int(run.cfg.seed), "test",
-                            rundirs.cache_dir(run.results_root))
+    test = held_out_set(run)
     z = latent_means(model, test, run.device).double().numpy()
     features = domain.regression_features(test.s.numpy())
     coef = affine_fit(z, features)

@@ -56,20 +56,16 @@ def quadrant(s: np.ndarray) -> np.ndarray:
 
 
 def _run(run: Path) -> None:
-    from bench import rundirs
-    from bench.data import load_or_generate
     from bench.evaluate import latent_means
     from bench.models import MODELS
-    from bench.config import derived_sizes
-    from bench.replay import load_run
+    from bench.replay import held_out_set, load_run
     from bench.runner import plan_episode
 
     loaded = load_run(run)
     cfg, domain, model, device = loaded.cfg, loaded.domain, loaded.model, loaded.device
     print(run)
     if model is not None:
-        test = load_or_generate(domain, derived_sizes(cfg).n_test, cfg.seed, "test",
-                                rundirs.cache_dir(loaded.results_root))
+        test = held_out_set(loaded)
         z, s = latent_means(model, test, device).double().numpy(), test.s.numpy()
         edges, means, winding = ring_profile(z, s)
         print(f"  latent_r2 per coordinate (row, col): {np.round(per_coordinate_r2(z, s), 3).tolist()}")

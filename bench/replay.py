@@ -125,19 +125,21 @@ def replan(run: LoadedRun, generator: torch.Generator):
                         generator, run.device)
 
 
-def record_from_checkpoint(path: Path) -> tuple[dict, object]:
-    """Regenerate a finished run's recording and PNG without training: (files, episode)."""
+def held_out_set(run: LoadedRun):
+    """The run's held-out split, from its results folder's cache (made again if missing)."""
     from bench.data import load_or_generate
 
+    return load_or_generate(run.domain, derived_sizes(run.cfg).n_test, int(run.cfg.seed), "test",
+                            rundirs.cache_dir(run.results_root))
+
+
+def record_from_checkpoint(path: Path) -> tuple[dict, object]:
+    """Regenerate a finished run's recording and PNG without training: (files, episode)."""
     run = load_run(path)
-    test_set = None
-    if run.model is not None:
-        sizes = derived_sizes(run.cfg)
-        test_set = load_or_generate(run.domain, sizes.n_test, int(run.cfg.seed), "test",
-                                    rundirs.cache_dir(run.results_root))
+    held_out = held_out_set(run) if run.model is not None else None
     episode, trace = replan(run, planning_generator(run))
     files = record_run(run.path, cfg=run.cfg, domain=run.domain, model=run.model,
-                       test_set=test_set, episode=episode, trace=trace,
+                       test_set=held_out, episode=episode, trace=trace,
                        history=read_history(run.path))
     return files, episode
 
