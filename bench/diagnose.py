@@ -1,6 +1,7 @@
 """Diagnostics that separate a learned model's errors from the planner's, for any domain.
 
     python -m bench.diagnose RUN_DIR [RUN_DIR ...] [--steps K] [--starts N]
+    python -m bench.diagnose --losses RUN_DIR ...   recon and pred from the mean and sampled z
 
 For each finished learned run (its checkpoint, re-planned as `rce-bench record` re-plans it):
 
@@ -121,16 +122,41 @@ def diagnose(run_dir: Path, steps: int = 10, n_starts: int = 200, out=sys.stdout
             "believed_goal_distance": believed_distance, "true_goal_distance": true_distance}
 
 
+def losses(run_dir: Path, draws: int = 3, out=sys.stdout) -> dict:
+    """Held-out recon and pred decoded from the encoder's mean (the run's metrics) and from
+    `draws` samples of q(z|x_t) each (mean over the draws): does a model's loss depend on which
+    the paper decoded? The samples' generator is seeded by the run's seed."""
+    from bench.evaluate import prediction_losses
+    from bench.replay import held_out_set, load_run
+
+    run = load_run(run_dir)
+    if run.model is None:
+        raise ValueError(f"{run_dir}: not a learned model's run (nothing to diagnose)")
+    test = held_out_set(run)
+    mean = prediction_losses(run.model, test, run.device)
+    generator = torch.Generator().manual_seed(int(run.cfg.seed))
+    drawn = [prediction_losses(run.model, test, run.device, sample=generator) for _ in range(draws)]
+    sampled = {k: float(np.mean([d[k] for d in drawn])) for k in mean}
+    print(f"{run_dir}: recon {mean['recon_loss']:.2f} (mean z) {sampled['recon_loss']:.2f} "
+          f"(sampled z); pred {mean['pred_loss']:.2f} {sampled['pred_loss']:.2f}", file=out)
+    return {"mean": mean, "sampled": sampled}
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("runs", nargs="+", type=Path)
     parser.add_argument("--steps", type=int, default=10)
     parser.add_argument("--starts", type=int, default=200)
+    parser.add_argument("--losses", action="store_true",
+                        help="only recon and pred, decoded from the encoder's mean and from samples")
     args = parser.parse_args(argv)
     if args.steps < 1 or args.starts < 1:
         parser.error("--steps and --starts must be >= 1")
     for run in args.runs:
-        diagnose(run, args.steps, args.starts)
+        if args.losses:
+            losses(run)
+        else:
+            diagnose(run, args.steps, args.starts)
     return 0
 
 

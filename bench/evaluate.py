@@ -21,17 +21,22 @@ def latent_means(model: LatentModel, data: Dataset, device: torch.device, which:
 
 @torch.no_grad()
 def prediction_losses(model: LatentModel, data: Dataset, device: torch.device,
-                      batch_size: int = 512) -> dict[str, float]:
+                      batch_size: int = 512, sample: torch.Generator | None = None) -> dict[str, float]:
     """Reconstruction: BCE(x_t | dec(mu(x_t))); prediction: BCE(x_{t+1} | dec(step(mu(x_t), u_t))).
 
     Both are summed over pixels and averaged over the split's samples (SPEC section 1); the
-    encoder's mean is decoded, so the numbers do not depend on a sampling seed.
+    encoder's mean is decoded, so the numbers do not depend on a sampling seed. `sample`: z drawn
+    from q(z|x_t) with this generator instead (a diagnostic, bench.diagnose --sampled: the
+    paper does not say which it decodes).
     """
     recon = pred = 0.0
     for lo in range(0, len(data), batch_size):
         idx = torch.arange(lo, min(len(data), lo + batch_size))
         b = data.batch(idx, device)
-        z = model.encode(b["x"])[0]
+        z, logvar = model.encode(b["x"])
+        if sample is not None:
+            eps = torch.randn(z.shape, generator=sample, dtype=z.dtype).to(z.device)
+            z = z + torch.exp(0.5 * logvar) * eps
         recon += float(bce_with_logits_sum(model.decode(z), b["x"]).sum())
         pred += float(bce_with_logits_sum(model.decode(model.step(z, b["u"])), b["x_next"]).sum())
     return {"recon_loss": recon / len(data), "pred_loss": pred / len(data)}

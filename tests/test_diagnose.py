@@ -42,3 +42,28 @@ def test_a_run_without_a_model_is_refused(tmp_path):
     assert main(["run", "model=random", *SMOKE, f"results_dir={tmp_path}"]) == 0
     with pytest.raises(ValueError, match="not a learned model"):
         diagnose(tmp_path / "runs" / "smoke" / "pendulum" / "random" / "noise=0" / "seed=0")
+
+
+def test_sampled_losses_are_reproducible_and_equal_the_mean_ones_without_variance(tmp_path, monkeypatch):
+    import torch
+
+    from bench.data import load_or_generate
+    from bench.domains import build_domain
+    from bench.evaluate import prediction_losses
+    from bench.models import build_model
+    from bench.cli import compose
+    from omegaconf import OmegaConf
+
+    cfg = compose(["model=e2c", *SMOKE])
+    domain = build_domain("pendulum", OmegaConf.to_container(cfg.env.physics), 0.0)
+    torch.manual_seed(0)
+    model = build_model(cfg, domain, torch.device("cpu")).eval()
+    data = load_or_generate(domain, 64, 0, "test", tmp_path)
+    mean = prediction_losses(model, data, torch.device("cpu"))
+    a = prediction_losses(model, data, torch.device("cpu"), sample=torch.Generator().manual_seed(1))
+    b = prediction_losses(model, data, torch.device("cpu"), sample=torch.Generator().manual_seed(1))
+    assert a == b and a != mean
+    encode = model.encode
+    monkeypatch.setattr(model, "encode", lambda x: (encode(x)[0], torch.full_like(encode(x)[1], -60.0)))
+    tight = prediction_losses(model, data, torch.device("cpu"), sample=torch.Generator().manual_seed(1))
+    assert tight == pytest.approx(mean, rel=1e-6)
