@@ -2,6 +2,8 @@
 
     python -m bench.diagnose RUN_DIR [RUN_DIR ...] [--steps K] [--starts N]
     python -m bench.diagnose --losses RUN_DIR ...   recon and pred from the mean and sampled z
+    python -m bench.diagnose RUN_DIR --replan env.mpc_horizon=30 plan.latent_q=10 ...
+        the run's episode re-planned with other planner settings, the model unchanged
 
 For each finished learned run (its checkpoint, re-planned as `rce-bench record` re-plans it):
 
@@ -122,6 +124,35 @@ def diagnose(run_dir: Path, steps: int = 10, n_starts: int = 200, out=sys.stdout
             "believed_goal_distance": believed_distance, "true_goal_distance": true_distance}
 
 
+REPLAN_KEYS = ("env.mpc_horizon", "profile.mpc_horizon", "profile.ilqr_iters", "plan.")
+
+
+def replan_with(run_dir: Path, overrides: list[str], out=sys.stdout) -> dict:
+    """The run's planning episode again with planner settings changed (KEY=VALUE; keys under
+    plan., env.mpc_horizon, profile.mpc_horizon, profile.ilqr_iters), the trained model unchanged,
+    scored on the true system: does the planner, not the model, hold a run back?"""
+    from omegaconf import OmegaConf
+
+    from bench.replay import load_run, planning_generator, replan
+
+    run = load_run(run_dir)
+    for item in overrides:
+        key, sep, value = item.partition("=")
+        if not sep or not any(key == k or (k.endswith(".") and key.startswith(k)) for k in REPLAN_KEYS):
+            raise ValueError(f"--replan {item!r}: give KEY=VALUE with KEY one of "
+                             f"{', '.join(k + '*' if k.endswith('.') else k for k in REPLAN_KEYS)}")
+        if OmegaConf.select(run.cfg, key, default="__missing__") == "__missing__":
+            raise ValueError(f"--replan {item!r}: the run's config has no {key!r}")
+        OmegaConf.update(run.cfg, key, OmegaConf.create({"v": value}).v, merge=False)
+    episode, _ = replan(run, planning_generator(run))
+    result = {"plan_loss": float(np.mean(episode.plan_loss)), "success": float(np.mean(episode.success)),
+              "final_goal_error": float(np.mean(episode.final_error))}
+    print(f"{run_dir} {' '.join(overrides) or '(as run)'}: plan loss {result['plan_loss']:.2f}, "
+          f"success {result['success']:.2f}, final goal error {result['final_goal_error']:.2f}",
+          file=out)
+    return result
+
+
 def losses(run_dir: Path, draws: int = 3, out=sys.stdout) -> dict:
     """Held-out recon and pred decoded from the encoder's mean (the run's metrics) and from
     `draws` samples of q(z|x_t) each (mean over the draws): does a model's loss depend on which
@@ -149,11 +180,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--starts", type=int, default=200)
     parser.add_argument("--losses", action="store_true",
                         help="only recon and pred, decoded from the encoder's mean and from samples")
+    parser.add_argument("--replan", nargs="*", metavar="KEY=VALUE", default=None,
+                        help="only re-plan the run's episode with these planner settings")
     args = parser.parse_args(argv)
     if args.steps < 1 or args.starts < 1:
         parser.error("--steps and --starts must be >= 1")
     for run in args.runs:
-        if args.losses:
+        if args.replan is not None:
+            try:
+                replan_with(run, args.replan)
+            except ValueError as err:
+                parser.error(str(err))
+        elif args.losses:
             losses(run)
         else:
             diagnose(run, args.steps, args.starts)

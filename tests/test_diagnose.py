@@ -67,3 +67,20 @@ def test_sampled_losses_are_reproducible_and_equal_the_mean_ones_without_varianc
     monkeypatch.setattr(model, "encode", lambda x: (encode(x)[0], torch.full_like(encode(x)[1], -60.0)))
     tight = prediction_losses(model, data, torch.device("cpu"), sample=torch.Generator().manual_seed(1))
     assert tight == pytest.approx(mean, rel=1e-6)
+
+
+def test_replanning_as_run_gives_the_runs_episode_and_other_settings_apply(tmp_path):
+    from bench import rundirs
+    from bench.diagnose import replan_with
+
+    assert main(["run", "model=e2c", *SMOKE, f"results_dir={tmp_path}"]) == 0
+    run = rundirs.run_path(tmp_path, "smoke", "pendulum", "e2c", 0, 0)
+    metrics = rundirs.read_metrics(run)
+    same = replan_with(run, [], out=io.StringIO())
+    assert same["plan_loss"] == pytest.approx(metrics["plan_loss"], rel=1e-9)
+    other = replan_with(run, ["env.mpc_horizon=3", "plan.latent_r=1.0"], out=io.StringIO())
+    assert other["plan_loss"] != same["plan_loss"]
+    with pytest.raises(ValueError, match="KEY one of"):
+        replan_with(run, ["model.params.kl_lambda=1"], out=io.StringIO())
+    with pytest.raises(ValueError, match="has no 'plan.nothing'"):
+        replan_with(run, ["plan.nothing=1"], out=io.StringIO())
