@@ -52,9 +52,9 @@ def compare(dir_a: str | Path, dir_b: str | Path, env: str | None = None) -> str
              f"'*' where B's mean is more than one A std from A's mean.", "",
              "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     outside = total = 0
+    several = len({k[3] for k in shared}) > 1      # profiles: say which where there are several
     for key in shared:
         rows_a, rows_b = groups_a[key], groups_b[key]
-        several = len({k[3] for k in shared}) > 1
         out = [f"{key[0]} [{key[3]}]" if several else key[0], f"{key[2]:g}",
                MODEL_LABELS.get(key[1], key[1]),
                f"{len(rows_a)} / {len(rows_b)}"]

@@ -29,26 +29,10 @@ import numpy as np
 import torch
 
 
-def affine_fit(z: np.ndarray, f: np.ndarray) -> np.ndarray:
-    """Least-squares affine map [n_z + 1, n_f] from latents z [N, n_z] to features f [N, n_f]."""
-    design = np.concatenate([z, np.ones((len(z), 1))], axis=1)
-    coef, *_ = np.linalg.lstsq(design, f, rcond=None)
-    return coef
-
-
-def read_out(coef: np.ndarray, z: np.ndarray) -> np.ndarray:
-    return np.concatenate([z, np.ones((len(z), 1))], axis=1) @ coef
-
-
-def feature_error(coef: np.ndarray, z: np.ndarray, f: np.ndarray, spread: np.ndarray) -> float:
-    """RMS over the samples and features of (read-out of z - f) / spread: 0 exact, 1 about as
-    far as the features' own spread."""
-    return float(np.sqrt(((((read_out(coef, z) - f) / spread) ** 2).mean(0)).mean()))
-
-
-def r2_per_feature(coef: np.ndarray, z: np.ndarray, f: np.ndarray) -> np.ndarray:
-    res = ((f - read_out(coef, z)) ** 2).sum(0)
-    return 1.0 - res / np.maximum(((f - f.mean(0)) ** 2).sum(0), 1e-12)
+def feature_error(f_hat: np.ndarray, f: np.ndarray, spread: np.ndarray) -> float:
+    """RMS over the samples and features of (f_hat - f) / spread: 0 exact, 1 about as far as the
+    features' own spread."""
+    return float(np.sqrt(((((np.asarray(f_hat) - f) / spread) ** 2).mean(0)).mean()))
 
 
 @torch.no_grad()
@@ -82,7 +66,7 @@ def open_loop(domain, model, starts: np.ndarray, z0: np.ndarray, steps: int,
 
 
 def diagnose(run_dir: Path, steps: int = 10, n_starts: int = 200, out=sys.stdout) -> dict:
-    from bench.evaluate import latent_means
+    from bench.evaluate import AffineReadout, latent_means
     from bench.recording import encode_states
     from bench.replay import load_run, planning_generator, replan, held_out_set
 
@@ -93,8 +77,9 @@ def diagnose(run_dir: Path, steps: int = 10, n_starts: int = 200, out=sys.stdout
     test = held_out_set(run)
     z = latent_means(model, test, run.device).double().numpy()
     features = domain.regression_features(test.s.numpy())
-    coef = affine_fit(z, features)
-    r2 = r2_per_feature(coef, z, features)
+    readout = AffineReadout(z, features)
+    read = lambda latents: readout(latents).numpy()       # noqa: E731 - latents -> features
+    r2 = readout.r2(z, features).numpy()
     spread = features.std(0).clip(1e-12)
     print(f"{run_dir}", file=out)
     print(f"  latent_r2 per feature: {np.round(r2, 3).tolist()} (mean {r2.mean():.3f})", file=out)
@@ -103,8 +88,8 @@ def diagnose(run_dir: Path, steps: int = 10, n_starts: int = 200, out=sys.stdout
     pick = rng.choice(len(test), size=min(n_starts, len(test)), replace=False)
     states, encoded, predicted = open_loop(domain, model, test.s.numpy()[pick], z[pick], steps, rng)
     true_f = np.stack([domain.regression_features(s) for s in states])        # [K+1, N, n_f]
-    pred_err = [feature_error(coef, predicted[k], true_f[k], spread) for k in range(steps + 1)]
-    floor = [feature_error(coef, encoded[k], true_f[k], spread) for k in range(steps + 1)]
+    pred_err = [feature_error(read(predicted[k]), true_f[k], spread) for k in range(steps + 1)]
+    floor = [feature_error(read(encoded[k]), true_f[k], spread) for k in range(steps + 1)]
     print(f"  open-loop feature error (RMS / feature std) per step 0..{steps}, {len(pick)} starts:",
           file=out)
     print(f"    model rollout: {np.round(pred_err, 3).tolist()}", file=out)
@@ -114,9 +99,8 @@ def diagnose(run_dir: Path, steps: int = 10, n_starts: int = 200, out=sys.stdout
     believed = rollout_latents(model, encode_states(model, domain, episode.states[0]),
                                episode.actions)                                  # [T+1, B, n_z]
     goal_f = domain.regression_features(episode.goal)
-    believed_distance = feature_error(coef, believed[-1], goal_f, spread)
-    true_distance = float(np.sqrt(((((domain.regression_features(episode.states[-1]) - goal_f)
-                                     / spread) ** 2).mean(0)).mean()))
+    believed_distance = feature_error(read(believed[-1]), goal_f, spread)
+    true_distance = feature_error(domain.regression_features(episode.states[-1]), goal_f, spread)
     print(f"  planning episode: plan loss {float(np.mean(episode.plan_loss)):.2f}, success "
           f"{float(np.mean(episode.success)):.2f}; distance to the goal (RMS / feature std) at T: "
           f"believed {believed_distance:.3f}, true {true_distance:.3f}", file=out)

@@ -26,7 +26,7 @@ def prediction_losses(model: LatentModel, data: Dataset, device: torch.device,
 
     Both are summed over pixels and averaged over the split's samples (SPEC section 1); the
     encoder's mean is decoded, so the numbers do not depend on a sampling seed. `sample`: z drawn
-    from q(z|x_t) with this generator instead (a diagnostic, bench.diagnose --sampled: the
+    from q(z|x_t) with this generator instead (a diagnostic, bench.diagnose --losses: the
     paper does not say which it decodes).
     """
     recon = pred = 0.0
@@ -42,20 +42,38 @@ def prediction_losses(model: LatentModel, data: Dataset, device: torch.device,
     return {"recon_loss": recon / len(data), "pred_loss": pred / len(data)}
 
 
+class AffineReadout:
+    """The least-squares affine map latent z -> true-state features s, fitted by the normal
+    equations of the centred data (an LU solve of [n_z, n_z]), which is bit-reproducible, unlike
+    LAPACK's pivoting least squares. Applied to other latents (a model's rollout) it reads them
+    out as features."""
+
+    def __init__(self, z: torch.Tensor, s: torch.Tensor):
+        z, s = torch.as_tensor(z).double(), torch.as_tensor(s).double()
+        self.z_mean, self.s_mean = z.mean(0), s.mean(0)
+        zc, sc = z - self.z_mean, s - self.s_mean
+        gram = zc.T @ zc                                                 # [n_z, n_z]
+        ridge = 1e-12 * float(gram.diagonal().sum()) + 1e-300
+        self.coef = torch.linalg.solve(gram + ridge * torch.eye(len(gram), dtype=gram.dtype),
+                                       zc.T @ sc)
+
+    def __call__(self, z) -> torch.Tensor:
+        """Features [N, n_s] read out of latents z [N, n_z]."""
+        return (torch.as_tensor(z).double() - self.z_mean) @ self.coef + self.s_mean
+
+    def r2(self, z, s) -> torch.Tensor:
+        """R^2 per feature [n_s] of the read-out of z against s: 1 - SS_res / SS_tot."""
+        z, s = torch.as_tensor(z).double(), torch.as_tensor(s).double()
+        ss_res = (((s - self.s_mean) - (z - self.z_mean) @ self.coef) ** 2).sum(0)
+        ss_tot = ((s - s.mean(0)) ** 2).sum(0).clamp_min(1e-12)
+        return 1.0 - ss_res / ss_tot
+
+
 def linear_r2(z: torch.Tensor, s: torch.Tensor) -> float:
     """R^2 of the least-squares affine map z -> s, averaged uniformly over the state coordinates.
 
     1 - SS_res / SS_tot per coordinate: how much of the true state a linear read-out of the
-    latent means explains (1: the embedding keeps the state up to an affine map). Solved by the
-    normal equations of the centred data (an LU solve of [n_z, n_z]), which is bit-reproducible,
-    unlike LAPACK's pivoting least squares.
+    latent means explains (1: the embedding keeps the state up to an affine map). AffineReadout
+    per coordinate (bench.diagnose and bench.planar_maps print those).
     """
-    z = z.double()
-    s = s.double()
-    zc, sc = z - z.mean(0), s - s.mean(0)
-    gram = zc.T @ zc                                                     # [n_z, n_z]
-    ridge = 1e-12 * float(gram.diagonal().sum()) + 1e-300
-    coef = torch.linalg.solve(gram + ridge * torch.eye(len(gram), dtype=gram.dtype), zc.T @ sc)
-    ss_res = ((sc - zc @ coef) ** 2).sum(0)
-    ss_tot = (sc**2).sum(0).clamp_min(1e-12)
-    return float((1.0 - ss_res / ss_tot).mean())
+    return float(AffineReadout(z, s).r2(z, s).mean())

@@ -26,8 +26,8 @@ def figure_runs(results_dir: Path, env: str, profile: str | None = None,
                 models=FIGURE3_MODELS) -> list[rundirs.RunFolder]:
     """The finished runs of `models` on env, of one profile: `profile`, else the only profile
     there is (ValueError naming them where there are several)."""
-    folders = [f for m in models for f in rundirs.run_folders(results_dir, env=env, model=m,
-                                                               profile=profile)]
+    folders = [f for f in rundirs.run_folders(results_dir, env=env, profile=profile)
+               if f.model in models]
     profiles = sorted({f.profile for f in folders})
     if len(profiles) > 1:
         raise ValueError(f"runs of several profiles exist for {env} under {results_dir}: "

@@ -21,9 +21,9 @@ CENTRE = 20.5          # the arena's centre and the lines of the obstacles' cros
 
 def per_coordinate_r2(z: np.ndarray, s: np.ndarray) -> np.ndarray:
     """R^2 [n_s] of the least-squares affine map z -> each state coordinate."""
-    design = np.concatenate([z, np.ones((len(z), 1))], axis=1)
-    coef, *_ = np.linalg.lstsq(design, s, rcond=None)
-    return 1.0 - ((s - design @ coef) ** 2).sum(0) / ((s - s.mean(0)) ** 2).sum(0)
+    from bench.evaluate import AffineReadout
+
+    return AffineReadout(z, s).r2(z, s).numpy()
 
 
 def ring_profile(z: np.ndarray, s: np.ndarray, bins: int = 12, min_radius: float = 8.0):

@@ -34,9 +34,9 @@ from bench.models import MODELS, build_model
 from bench.parallel import train_parallel
 from bench.recording import ArtifactsFailed, record_run
 from bench.rundirs import (CheckpointError, cache_dir, checkpoint_path, existing_run_of,
-                           group_checkpoint, has_config, load_checkpoint, read_config, read_metrics, run_dir,
-                           save_checkpoint, stage_dir, versions, write_config, write_metrics,
-                           write_train_log)
+                           group_checkpoint, has_config, load_checkpoint, read_config,
+                           read_metrics, run_dir, save_checkpoint, stage_dir, versions,
+                           write_config, write_metrics, write_train_log)
 from bench.stages import stage
 from bench.train import BlurCurriculum, TrainingDiverged, history_csv, train
 

@@ -29,9 +29,10 @@ from bench import rundirs
 # - smoke: measured sweeps (make table1..table4 PROFILE=smoke);
 # - quick planar: measured (the Table 1 quick sweep of 2026-12-16, 80 runs: rce 371 s, e2c 301 s
 #   per run, train + plan + data; the blur curriculum's first epochs cost twice a sharp epoch);
-# - quick pendulum: measured (RCE seeds 0-4, 2026-12-16: 21 min per run); cartpole, arm: planar's x the ratio of `make bench`
-#   training throughputs at batch 32 and the sample counts (x ~170 and ~1500: the conv nets of
-#   cartpole and arm on 80x80 and 128x128 frames are what a GPU is for);
+# - quick pendulum: measured (RCE seeds 1-4, 2026-12-16: 21 min per run at 2 jobs); cartpole, arm:
+#   planar's x the ratio of `make bench` training throughputs at batch 32 and the sample counts
+#   (x ~170 and ~1500: the conv nets of cartpole and arm on 80x80 and 128x128 frames are what a
+#   GPU is for);
 # - paper planar: measured (RCE seeds 0-4, 12-19 min per run on 1 thread); the other envs quick x 5
 #   (500 epochs instead of 100), estimates, not measurements.
 LEARNED_SECONDS = {

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from bench.cli import main
-from bench.diagnose import affine_fit, diagnose, feature_error, r2_per_feature
+from bench.diagnose import diagnose, feature_error
+from bench.evaluate import AffineReadout
 
 SMOKE = ["env=pendulum", "profile=smoke", "progress=false", "threads=1", "record=false"]
 
@@ -16,11 +17,11 @@ def test_an_affine_map_is_read_out_exactly():
     rng = np.random.default_rng(0)
     z = rng.normal(size=(200, 3))
     f = z @ np.array([[1.0, -2.0], [0.5, 0.0], [0.0, 3.0]]) + np.array([4.0, -1.0])
-    coef = affine_fit(z, f)
-    assert np.allclose(r2_per_feature(coef, z, f), 1.0)
-    assert feature_error(coef, z, f, f.std(0)) == pytest.approx(0.0, abs=1e-9)
+    readout = AffineReadout(z, f)
+    assert np.allclose(readout.r2(z, f).numpy(), 1.0)
+    assert feature_error(readout(z).numpy(), f, f.std(0)) == pytest.approx(0.0, abs=1e-9)
     noise = rng.normal(size=f.shape) * f.std(0)        # as far off as the features' spread
-    assert feature_error(coef, z, f + noise, f.std(0)) == pytest.approx(1.0, rel=0.1)
+    assert feature_error(readout(z).numpy(), f + noise, f.std(0)) == pytest.approx(1.0, rel=0.1)
 
 
 def test_a_runs_diagnosis_agrees_with_its_metrics(tmp_path):
