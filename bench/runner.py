@@ -407,8 +407,9 @@ def _plan(cfg, domain, entry, model, sizes, generator, device):
 
 
 def summary_lines(done: list[dict], cfg) -> str:
-    """One summary line per run of `done` (runs of cfg that differ only in their seed)."""
-    return "\n".join(summary_line(m, run_dir(with_seed(cfg, m["seed"]))) for m in done)
+    """One summary line per run of `done` (runs of cfg that differ only in their seed), each
+    naming the folder the run is in (a finished run of the old layout is read where it is)."""
+    return "\n".join(summary_line(m, existing_run_of(with_seed(cfg, m["seed"]))) for m in done)
 
 
 def summary_line(m: dict, where) -> str:

@@ -75,7 +75,9 @@ def test_a_finished_run_in_the_old_layout_is_reused_not_redone(tmp_path, capsys)
     shutil.move(new, old)                                  # as a run made before 2026-12-16
     capsys.readouterr()
     assert main(["run", *RANDOM, "profile=smoke", f"results_dir={tmp_path}"]) == 0
-    assert "already done" in capsys.readouterr().err and not new.exists()
+    out = capsys.readouterr()
+    assert "already done" in out.err and not new.exists()
+    assert out.out.strip().endswith(f"-> {old}")          # the summary names where it is
     cfg = compose(["experiment=table1", "profile=smoke", f"results_dir={tmp_path}"],
                   hydra_node=True)
     plan = sweep.plan(cfg, ["model=random", "noise=0", "seed=0,1"])
