@@ -1,6 +1,6 @@
 """`rce-bench perf` (`make bench`): what a run costs on this machine, as a benchmark (never a test).
 
-    rce-bench perf [parts=peak,train,parallel,plan,data,e2e] [env=planar,pendulum,cartpole,arm]
+    rce-bench perf [parts=peak,train,parallel,plan,data,e2e,compile] [env=planar,pendulum,cartpole,arm]
                    [device=cpu] [threads=N] [batch=128] [seconds=2] [seeds=5] [e2e=quick,paper]
                    [precision=fp32,bf16] [out=results/bench]
 
@@ -23,7 +23,13 @@ Writes results/bench/<host>-<date>.json and prints a short table. Parts:
   1000 samples;
 - e2e: wall time of `rce-bench run model=rce env=planar` at profile quick and paper, in each
   precision (subprocesses, so start-up, data, training, evaluation, planning and the recording
-  are all in it).
+  are all in it);
+- compile (not in the default parts: compiling takes up to a minute per model): one training
+  step of RCE and E2C at the quick profile's batch, in each precision, with the encoder's and the
+  decoder's layers through torch.compile (inductor) against the same step eager; the two models
+  step in turn, pair by pair, so whatever else loads the machine slows both alike; the speed-up
+  is the median over pairs, the compile time what the first compiled steps cost over eager ones.
+  Training does not compile: measured on this CPU, it does not pay (README, Performance).
 
 The report ends with the performance targets (TARGETS), each met or missed with the measured or
 estimated value it rests on; a target whose part was not measured is "not measured".
@@ -44,10 +50,11 @@ from pathlib import Path
 
 from bench import rundirs
 
-PARTS = ("peak", "train", "parallel", "plan", "data", "e2e")
+PARTS = ("peak", "train", "parallel", "plan", "data", "e2e", "compile")
+DEFAULT_PARTS = PARTS[:-1]
 ENVS = ("planar", "pendulum", "cartpole", "arm")
 PRECISIONS = ("fp32", "bf16")
-OPTIONS = {"parts": ",".join(PARTS), "env": ",".join(ENVS), "device": "cpu", "threads": "0",
+OPTIONS = {"parts": ",".join(DEFAULT_PARTS), "env": ",".join(ENVS), "device": "cpu", "threads": "0",
            "batch": "128", "seconds": "2", "out": "results/bench", "seeds": "5",
            "e2e": "quick,paper", "precision": "fp32,bf16"}
 
@@ -157,22 +164,31 @@ def _domain_and_model(env: str, model: str, device, profile: str = "paper"):
     return cfg, domain, build_model(cfg, domain, device)
 
 
-# --- parts ---------------------------------------------------------------------------------------
-
-def bench_train(env: str, model_name: str, batch: int, device, seconds: float,
-                precision: str = "fp32") -> dict:
+def _training_step_setup(env: str, model_name: str, batch: int, device, n_batches: int = 8):
+    """The model at the paper's architecture, its trainer's optimizer, and n_batches fixed
+    batches of random frames: what one timed training step needs."""
     import torch
-    from torch.utils.flop_counter import FlopCounterMode
 
-    from bench.train import make_optimizer, mixed_precision, train_step
+    from bench.train import make_optimizer
 
     cfg, domain, model = _domain_and_model(env, model_name, device)
     data = _random_data(domain, max(4 * batch, 256), device)
     opt = make_optimizer(model.parameters(), lr=cfg.profile.lr,
                          weight_decay=cfg.profile.weight_decay, device=device)
     g = torch.Generator().manual_seed(1)
-    idx = [torch.randint(0, len(data), (batch,), generator=g) for _ in range(8)]
-    batches = [data.batch(i, device) for i in idx]
+    return model, opt, [data.batch(torch.randint(0, len(data), (batch,), generator=g), device)
+                        for _ in range(n_batches)]
+
+
+# --- parts ---------------------------------------------------------------------------------------
+
+def bench_train(env: str, model_name: str, batch: int, device, seconds: float,
+                precision: str = "fp32") -> dict:
+    from torch.utils.flop_counter import FlopCounterMode
+
+    from bench.train import mixed_precision, train_step
+
+    model, opt, batches = _training_step_setup(env, model_name, batch, device)
     with FlopCounterMode(display=False) as counter:
         loss, _ = model.loss(batches[0])
         loss.backward()
@@ -184,6 +200,49 @@ def bench_train(env: str, model_name: str, batch: int, device, seconds: float,
             "step_ms": per_step * 1e3,
             "samples_per_s": batch / per_step, "mflop_per_sample": flops / 1e6,
             "gflops": flops * batch / per_step / 1e9, "steps": steps}
+
+
+def bench_compile(env: str, model_name: str, batch: int, device, seconds: float,
+                  precision: str = "fp32") -> dict:
+    import statistics
+
+    import torch
+
+    from bench.train import mixed_precision, train_step
+
+    # dynamo caches compiled code per code object (every nn.Sequential shares one) and stops
+    # compiling after a few entries; a fresh cache per measurement keeps each one compiled
+    torch._dynamo.reset()
+    steps, first = {}, {}
+    for variant in ("eager", "compiled"):
+        model, opt, batches = _training_step_setup(env, model_name, batch, device)
+        if variant == "compiled":
+            for net in (model.encoder, model.decoder):
+                net.body = torch.compile(net.body, dynamic=False)
+        cycle = itertools.cycle(batches)
+
+        def step(model=model, opt=opt, cycle=cycle) -> float:
+            t0 = time.perf_counter()
+            with mixed_precision(model, precision):
+                train_step(model.loss, opt, next(cycle))
+            _sync(device)
+            return time.perf_counter() - t0
+
+        first[variant] = step() + step()          # compilation happens here
+        steps[variant] = step
+    times: dict[str, list[float]] = {"eager": [], "compiled": []}
+    start = time.perf_counter()
+    while len(times["eager"]) < 10 or time.perf_counter() - start < seconds:
+        for variant in times:
+            times[variant].append(steps[variant]())
+    eager, compiled = (statistics.median(times[v]) for v in ("eager", "compiled"))
+    speedup = statistics.median(e / c for e, c in zip(times["eager"], times["compiled"]))
+    compile_seconds = first["compiled"] - first["eager"]
+    saved = eager - compiled
+    return {"env": env, "model": model_name, "batch": batch, "precision": precision,
+            "eager_ms": eager * 1e3, "compiled_ms": compiled * 1e3, "speedup": speedup,
+            "compile_seconds": compile_seconds, "pairs": len(times["eager"]),
+            "break_even_steps": max(compile_seconds, 0.0) / saved if saved > 0 else None}
 
 
 def bench_parallel(env: str, model_name: str, n_seeds: int, batch: int, device, seconds: float) -> dict:
@@ -354,6 +413,19 @@ def run(opts: dict, stream=None) -> dict:
             say(f"e2e planar rce profile={profile} {precision}: {r['wall_seconds']:.0f} s wall "
                 f"(train {r['train_seconds'] or 0:.0f} s, plan {r['plan_seconds'] or 0:.1f} s)"
                 + (f" FAILED: {r.get('error')}" if r["returncode"] else ""))
+    if "compile" in parts:
+        report["compile"] = []
+        for env in envs:
+            batch = int(_cfg([f"env={env}", "profile=quick"]).profile.batch_size)
+            for model, precision in itertools.product(("rce", "e2c"), precisions):
+                r = bench_compile(env, model, batch, device, secs, precision)
+                report["compile"].append(r)
+                pays = (f"pays after {r['break_even_steps']:.0f} steps"
+                        if r["break_even_steps"] is not None else "never pays")
+                say(f"compile {env:8s} {model} batch {batch} {precision}: eager "
+                    f"{r['eager_ms']:.1f} ms, compiled {r['compiled_ms']:.1f} ms per step "
+                    f"(x{r['speedup']:.2f}, median of {r['pairs']} pairs); compiling "
+                    f"{r['compile_seconds']:.0f} s, {pays}")
     out_dir = Path(opts["out"])
     out_dir.mkdir(parents=True, exist_ok=True)
     path = out_dir / f"{report['host']}-{report['date']}.json"

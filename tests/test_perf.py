@@ -60,3 +60,15 @@ def test_report_has_every_measured_part(tmp_path):
 def test_planning_timing_runs_the_runners_planner():
     r = perf.bench_plan("planar", "oracle", "smoke", 2, torch.device("cpu"))
     assert r["episodes"] == 2 and r["T"] == 8 and r["seconds"] > 0 and 0.0 <= r["success"] <= 1.0
+
+
+def test_compile_part_times_compiled_against_eager_steps():
+    assert "compile" in perf.PARTS and "compile" not in perf.parse([])["parts"]   # opt-in
+    previous = torch.get_num_threads()
+    try:
+        torch.set_num_threads(1)
+        r = perf.bench_compile("planar", "rce", 8, torch.device("cpu"), 0.01, "fp32")
+    finally:
+        torch.set_num_threads(previous)
+    assert r["pairs"] >= 10 and r["eager_ms"] > 0 and r["compiled_ms"] > 0 and r["speedup"] > 0
+    assert r["compile_seconds"] > 0     # the first compiled steps compile: they cost more
