@@ -4,6 +4,10 @@
     python -m bench.diagnose --losses RUN_DIR ...   recon and pred from the mean and sampled z
     python -m bench.diagnose RUN_DIR --replan env.mpc_horizon=30 plan.latent_q=10 ...
         the run's episode re-planned with other planner settings, the model unchanged
+    python -m bench.diagnose RUN_DIR ... --replan plan.episodes=20
+        each run's model planning 20 episodes instead of one; several runs end with one line per
+        (env, model, variant, noise, profile, precision): episodes that succeed, pooled over
+        the runs, and the seeds' mean success and planning loss
 
 For each finished learned run (its checkpoint, re-planned as `rce-bench record` re-plans it):
 
@@ -130,11 +134,37 @@ def replan_with(run_dir: Path, overrides: list[str], out=sys.stdout) -> dict:
         OmegaConf.update(run.cfg, key, OmegaConf.create({"v": value}).v, merge=False)
     episode, _ = replan(run, planning_generator(run))
     result = {"plan_loss": float(np.mean(episode.plan_loss)), "success": float(np.mean(episode.success)),
-              "final_goal_error": float(np.mean(episode.final_error))}
+              "final_goal_error": float(np.mean(episode.final_error)),
+              "episodes_succeeded": int(np.sum(episode.success)),
+              "episodes": int(np.size(episode.success)), "group": _group(run.cfg)}
     print(f"{run_dir} {' '.join(overrides) or '(as run)'}: plan loss {result['plan_loss']:.2f}, "
           f"success {result['success']:.2f}, final goal error {result['final_goal_error']:.2f}",
           file=out)
     return result
+
+
+def _group(cfg) -> str:
+    """What a run's replanned episodes pool with: runs that differ only in their seed."""
+    params = cfg.model.get("params") or {}
+    variant = params.get("variant")
+    extra = "".join(f" {k}={params[k]}" for k in ("kl_lambda",) if k in params)
+    return (f"{cfg.env.name} {cfg.model.name}{' ' + variant if variant else ''}{extra} "
+            f"noise {float(cfg.noise):g} [{cfg.profile.name}, {cfg.precision}]")
+
+
+def replan_summary(results: list[dict]) -> list[str]:
+    """One line per group of replanned runs: episodes that succeed out of all (pooled), and
+    the mean ± std over the runs of their success rate and planning loss."""
+    lines = []
+    for group in dict.fromkeys(r["group"] for r in results):
+        rs = [r for r in results if r["group"] == group]
+        rate, loss = (np.array([r[k] for r in rs]) for k in ("success", "plan_loss"))
+        spread = lambda a: f" ± {np.std(a, ddof=1):.2g}" if len(a) > 1 else ""  # noqa: E731
+        lines.append(f"{group}: {sum(r['episodes_succeeded'] for r in rs)}/"
+                     f"{sum(r['episodes'] for r in rs)} episodes succeed over {len(rs)} run(s); "
+                     f"success per run {rate.mean():.2f}{spread(rate)}, planning loss "
+                     f"{loss.mean():.4g}{spread(loss)}")
+    return lines
 
 
 def losses(run_dir: Path, draws: int = 3, out=sys.stdout) -> dict:
@@ -169,16 +199,19 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.steps < 1 or args.starts < 1:
         parser.error("--steps and --starts must be >= 1")
+    replanned = []
     for run in args.runs:
         if args.replan is not None:
             try:
-                replan_with(run, args.replan)
+                replanned.append(replan_with(run, args.replan))
             except ValueError as err:
                 parser.error(str(err))
         elif args.losses:
             losses(run)
         else:
             diagnose(run, args.steps, args.starts)
+    if len(replanned) > 1:
+        print("\n".join(replan_summary(replanned)))
     return 0
 
 

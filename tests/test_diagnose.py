@@ -72,7 +72,7 @@ def test_sampled_losses_are_reproducible_and_equal_the_mean_ones_without_varianc
 
 def test_replanning_as_run_gives_the_runs_episode_and_other_settings_apply(tmp_path):
     from bench import rundirs
-    from bench.diagnose import replan_with
+    from bench.diagnose import replan_summary, replan_with
 
     assert main(["run", "model=e2c", *SMOKE, f"results_dir={tmp_path}"]) == 0
     run = rundirs.run_path(tmp_path, "smoke", "pendulum", "e2c", 0, 0)
@@ -81,6 +81,14 @@ def test_replanning_as_run_gives_the_runs_episode_and_other_settings_apply(tmp_p
     assert same["plan_loss"] == pytest.approx(metrics["plan_loss"], rel=1e-9)
     other = replan_with(run, ["env.mpc_horizon=3", "plan.latent_r=1.0"], out=io.StringIO())
     assert other["plan_loss"] != same["plan_loss"]
+    three = replan_with(run, ["plan.episodes=3"], out=io.StringIO())
+    assert three["episodes"] == 3 and three["episodes_succeeded"] == round(3 * three["success"])
+    assert same["episodes"] == 1 and same["group"] == three["group"] == \
+        "pendulum e2c kl_lambda=0.25 noise 0 [smoke, fp32]"
+    (line,) = replan_summary([same, three, {**three, "group": "other"}])[:1]
+    assert line.startswith(f"{same['group']}: {same['episodes_succeeded'] + three['episodes_succeeded']}"
+                           f"/4 episodes succeed over 2 run(s)")
+    assert f"planning loss {np.mean([same['plan_loss'], three['plan_loss']]):.4g}" in line
     with pytest.raises(ValueError, match="KEY one of"):
         replan_with(run, ["model.params.kl_lambda=1"], out=io.StringIO())
     with pytest.raises(ValueError, match="has no 'plan.nothing'"):
