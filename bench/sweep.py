@@ -40,6 +40,12 @@ LEARNED_SECONDS = {
     "quick": {"planar": 335.0, "pendulum": 1270.0, "cartpole": 25000.0, "arm": 110000.0},
     "paper": {"planar": 950.0, "pendulum": 3500.0, "cartpole": 125000.0, "arm": 550000.0},
 }
+# Training under precision=bf16 against fp32, per env (1 on the MLP domains: planar and pendulum
+# step as fast in bf16 at batch 32, `rce-bench perf parts=train` and the compile part's eager
+# steps of 2026-12-16); cartpole: 3.5x (RCE 71 -> 248 samples/s, 1 thread, quiet machine,
+# results/reference/bench_1thread_cartpole_2026-12-16.json); arm: 1.9x (RCE 10 -> 19, 1 thread
+# beside a sweep, results/reference/bench_1thread_arm_2026-12-16.json).
+BF16_SPEEDUP = {"cartpole": 3.5, "arm": 1.9}
 # oracle and random on planar (T = 40); other domains x T / 40. quick: measured in the same sweep
 # (oracle 0.8-1.2 s, random 0.1 s); paper: 10 iLQR iterations, x 2.
 REFERENCE_SECONDS = {
@@ -196,12 +202,15 @@ def plan(cfg, overrides: list[str]) -> Plan:
 def per_run_seconds(cfg, runs: list[RunKey]) -> tuple[dict[str, float], dict[str, int]]:
     """Seconds per run of each model: the mean measured time (train + plan + data) of finished
     runs of this profile and env, else of the env's other learned (or reference) models, else
-    the rough figures above (LEARNED_SECONDS, REFERENCE_SECONDS)."""
+    the rough figures above (LEARNED_SECONDS, REFERENCE_SECONDS). A learned model's runs count
+    only in the precision this sweep trains in (bf16 runs do not time fp32 ones)."""
+    precision = estimate_precision(cfg)
     measured: dict[str, list[float]] = {}
     for env in {r.env for r in runs}:
         for folder in rundirs.run_folders(cfg.results_dir, env=env, profile=cfg.profile.name):
             m = rundirs.read_metrics(folder.path)
-            if m and m.get("status") == "ok":
+            if m and m.get("status") == "ok" and (folder.model in REFERENCE_MODELS
+                                                  or m.get("precision", "fp32") == precision):
                 seconds = sum(float(m.get(k) or 0.0) for k in
                               ("train_seconds", "plan_seconds", "data_seconds"))
                 measured.setdefault(folder.model, []).append(seconds)
@@ -215,8 +224,22 @@ def per_run_seconds(cfg, runs: list[RunKey]) -> tuple[dict[str, float], dict[str
             pooled = [s for k in kind for s in measured[k]]
             seconds[model], counts[model] = sum(pooled) / len(pooled), len(pooled)
         else:
-            seconds[model], counts[model] = rough_seconds(cfg, model), 0
+            seconds[model], counts[model] = rough_seconds(cfg, model, precision), 0
     return seconds, counts
+
+
+def estimate_precision(cfg) -> str:
+    """The precision the sweep's runs will train in, for its estimate: fp32 or bf16 as asked;
+    auto as this machine would resolve it (fp32 where the device is not here: the runs resolve
+    it where they execute)."""
+    if cfg.precision != "auto":
+        return str(cfg.precision)
+    from bench.hardware import HardwareError, resolve_device, resolve_precision
+
+    try:
+        return resolve_precision("auto", resolve_device(cfg.device))[0]
+    except HardwareError:
+        return "fp32"
 
 
 def run_plan_line(cfg) -> str:
@@ -240,7 +263,7 @@ def run_plan_line(cfg) -> str:
     return line
 
 
-def rough_seconds(cfg, model: str) -> float:
+def rough_seconds(cfg, model: str, precision: str = "fp32") -> float:
     profile = cfg.profile.name if cfg.profile.name in LEARNED_SECONDS else "quick"
     if model in REFERENCE_MODELS:
         T = cfg.profile.T if cfg.profile.T is not None else cfg.env.T
@@ -248,7 +271,8 @@ def rough_seconds(cfg, model: str) -> float:
         scale = 1.0 if cfg.env.name == "planar" else max(1.0, T / PLANAR_T)
         return base.get(model, base["oracle"]) * scale
     by_env = LEARNED_SECONDS[profile]
-    return by_env.get(cfg.env.name, max(by_env.values()))
+    seconds = by_env.get(cfg.env.name, max(by_env.values()))
+    return seconds / BF16_SPEEDUP.get(cfg.env.name, 1.0) if precision == "bf16" else seconds
 
 
 def parallel_jobs(cfg, todo: int) -> tuple[int, str]:

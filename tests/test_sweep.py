@@ -191,3 +191,23 @@ def test_sigterm_stops_the_sweep_and_its_workers(tmp_path):
         pytest.fail("the sweep's workers survived its SIGTERM")
     assert "interrupted:" in (tmp_path / "first.log").read_text()
     assert len(finished_runs(tmp_path)) < N_RUNS
+
+
+def test_estimate_times_runs_of_the_precision_the_sweep_trains_in(tmp_path):
+    from bench import rundirs
+
+    for model, precision, seconds in (("rce", "fp32", 100.0), ("oracle", "fp32", 2.0)):
+        path = rundirs.run_path(tmp_path, "quick", "planar", model, 0.0, 0)
+        path.mkdir(parents=True)
+        rundirs.write_metrics(path, {"status": "ok", "precision": precision, "profile": "quick",
+                                     "train_seconds": seconds, "plan_seconds": 0.0})
+    runs = [sweep.RunKey("planar", m, 0.0, 1) for m in ("rce", "oracle")]
+    cfg = lambda *o, e="table1": compose([f"experiment={e}", f"results_dir={tmp_path}", *o])  # noqa: E731
+    assert sweep.per_run_seconds(cfg(), runs) == ({"rce": 100.0, "oracle": 2.0}, {"rce": 1, "oracle": 1})
+    seconds, counts = sweep.per_run_seconds(cfg("precision=bf16"), runs)
+    # the fp32 run does not time a bf16 one; the oracle trains nothing, so its runs still count
+    assert counts == {"rce": 0, "oracle": 1} and seconds["rce"] == sweep.LEARNED_SECONDS["quick"]["planar"]
+    cartpole = cfg(e="table3")
+    assert sweep.rough_seconds(cartpole, "rce", "bf16") == pytest.approx(
+        sweep.rough_seconds(cartpole, "rce") / sweep.BF16_SPEEDUP["cartpole"])
+    assert sweep.estimate_precision(cfg("precision=auto")) in ("fp32", "bf16")
