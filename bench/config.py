@@ -72,6 +72,8 @@ class EnvConfig:
     physics: Dict[str, Any] = field(default_factory=dict)       # domain parameters
     blur: BlurConfig = field(default_factory=BlurConfig)        # training-image curriculum
     eigenmap_epochs: int = 0               # encoder started on the data's eigenmap (bench/eigenmap.py); 0: off
+    eigenmap_graph: str = "overlap"        # its graph: overlap (shared moving pixels) | knn (pixel-space neighbours)
+    eigenmap_neighbours: int = 15          # knn: k (pendulum quick: README, "Pendulum")
     model_params: Dict[str, Any] = field(default_factory=dict)  # per-model overrides, e.g. rce:
 
 
@@ -218,6 +220,10 @@ def validate(cfg) -> None:
            "a float in [0, 1] (the share of the epochs over which the blur shrinks to none)")
     _check(cfg.env.eigenmap_epochs >= 0, "env.eigenmap_epochs", cfg.env.eigenmap_epochs,
            "an integer >= 0 (0: off)")
+    _check(cfg.env.eigenmap_graph in ("overlap", "knn"), "env.eigenmap_graph",
+           cfg.env.eigenmap_graph, "overlap or knn")
+    _check(cfg.env.eigenmap_neighbours >= 1, "env.eigenmap_neighbours", cfg.env.eigenmap_neighbours,
+           "an integer >= 1")
     _check(cfg.plan.episodes >= 1, "plan.episodes", cfg.plan.episodes, "an integer >= 1")
     _check(cfg.train.parallel_seeds >= 1, "train.parallel_seeds", cfg.train.parallel_seeds,
            "an integer >= 1 (1: one seed per process)")

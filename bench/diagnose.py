@@ -8,6 +8,10 @@
         each run's model planning 20 episodes instead of one; several runs end with one line per
         (env, model, variant, noise, profile, precision): episodes that succeed, pooled over
         the runs, and the seeds' mean success and planning loss
+    python -m bench.diagnose RUN_DIR --eigenmap overlap knn:10 knn:20
+        the eigenmap start's targets (env.eigenmap_graph, bench/eigenmap.py) of the run's
+        training set, per graph: R^2 of their affine read-out of each regression feature, the
+        latent map's own measure, before a training run is spent on them
 
 For each finished learned run (its checkpoint, re-planned as `rce-bench record` re-plans it):
 
@@ -167,6 +171,31 @@ def replan_summary(results: list[dict]) -> list[str]:
     return lines
 
 
+def eigenmap_r2(run_dir: Path, graphs: list[str], out=sys.stdout) -> dict:
+    """Per graph spec ("overlap" or "knn:K"): the R^2 per regression feature of the affine
+    read-out of the eigenmap of the run's training set (x_t and x_{t+1} with their states)."""
+    from bench.eigenmap import eigenmap
+    from bench.evaluate import AffineReadout
+    from bench.replay import load_run, split_set
+
+    run = load_run(run_dir)
+    train = split_set(run, "train")
+    features = run.domain.regression_features(torch.cat([train.s, train.s_next]).numpy())
+    result = {}
+    for spec in graphs:
+        graph, _, k = spec.partition(":")
+        if graph not in ("overlap", "knn") or (graph == "knn") != k.isdigit() or k == "0":
+            raise ValueError(f"--eigenmap {spec!r}: give overlap or knn:K with K an integer >= 1")
+        targets, mask = eigenmap(train, int(run.cfg.env.n_z), graph=graph,
+                                 neighbours=int(k or 1))
+        z, f = targets[mask].double().numpy(), features[mask.numpy()]
+        r2 = AffineReadout(z, f).r2(z, f).numpy()
+        result[spec] = r2.tolist()
+        print(f"{run_dir} eigenmap {spec}: R^2 per feature {np.round(r2, 2).tolist()} "
+              f"(mean {r2.mean():.2f}; {int(mask.sum())} of {len(mask)} observations mapped)", file=out)
+    return result
+
+
 def losses(run_dir: Path, draws: int = 3, out=sys.stdout) -> dict:
     """Held-out recon and pred decoded from the encoder's mean (the run's metrics) and from
     `draws` samples of q(z|x_t) each (mean over the draws): does a model's loss depend on which
@@ -196,6 +225,9 @@ def main(argv: list[str] | None = None) -> int:
                         help="only recon and pred, decoded from the encoder's mean and from samples")
     parser.add_argument("--replan", nargs="*", metavar="KEY=VALUE", default=None,
                         help="only re-plan the run's episode with these planner settings")
+    parser.add_argument("--eigenmap", nargs="+", metavar="GRAPH", default=None,
+                        help="only the eigenmap start's targets of the run's training set, per "
+                             "graph (overlap, knn:K), against the true state")
     args = parser.parse_args(argv)
     if args.steps < 1 or args.starts < 1:
         parser.error("--steps and --starts must be >= 1")
@@ -204,6 +236,11 @@ def main(argv: list[str] | None = None) -> int:
         if args.replan is not None:
             try:
                 replanned.append(replan_with(run, args.replan))
+            except ValueError as err:
+                parser.error(str(err))
+        elif args.eigenmap is not None:
+            try:
+                eigenmap_r2(run, args.eigenmap)
             except ValueError as err:
                 parser.error(str(err))
         elif args.losses:

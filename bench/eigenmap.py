@@ -8,11 +8,15 @@ right. The eigenmap gives that start without the true state: it uses only the im
 transitions that the models are trained on.
 
 Graph: a node per observation (every x_t and x_{t+1} of the training set); an edge per
-transition (x_t, x_{t+1}), and between two observations that share a lit "moving" pixel (one
-lit in fewer than half of the observations: the agent, not the static obstacles). The
-eigenmap is the n_z eigenvectors after the constant one of the normalised graph Laplacian
-(Belkin & Niyogi 2003), each scaled to zero mean and unit variance. This suits sparse images
-such as planar's; a graph that comes out too dense (images that all overlap) is an error.
+transition (x_t, x_{t+1}), and (env.eigenmap_graph)
+- overlap (the default): between two observations that share a lit "moving" pixel (one lit in
+  fewer than half of the observations: the agent, not the static obstacles). This suits sparse
+  images such as planar's; a graph that comes out too dense (images that all overlap) is an error;
+- knn: between each observation and its k nearest others in pixel space (Euclidean distance of
+  the frames as floats, env.eigenmap_neighbours = k; the edge kept if either end chose it). For
+  images that all overlap, such as the pendulum's pole around its pivot.
+The eigenmap is the n_z eigenvectors after the constant one of the normalised graph Laplacian
+(Belkin & Niyogi 2003), each scaled to zero mean and unit variance.
 """
 from __future__ import annotations
 
@@ -30,18 +34,43 @@ from rce.latent import LatentModel
 log = logging.getLogger(__name__)
 
 MAX_MEAN_DEGREE = 200   # edges per node beyond which the overlap graph says little about nearness
+GRAPHS = ("overlap", "knn")
+KNN_CHUNK = 1024        # rows of the pairwise distance matrix computed at once
 
 
-def eigenmap(data: Dataset, n_z: int) -> tuple[torch.Tensor, torch.Tensor]:
-    """(targets [2N, n_z] float32, mask [2N] bool): rows 0..N-1 for data.x, N..2N-1 for
-    data.x_next. The map is of the graph's largest connected component (mask True); the other
-    observations (an agent hidden under an obstacle and its transition, typically) get no target."""
-    n = len(data)
-    frames = torch.cat([as_float_images(data.x), as_float_images(data.x_next)]).reshape(2 * n, -1)
+def _overlap_graph(frames: torch.Tensor) -> sp.csr_matrix:
     lit = frames.numpy() > 0.5                                         # [2N, D]
     moving = lit & (lit.mean(0) < 0.5)[None]
     m = sp.csr_matrix(moving.astype(np.float32))
-    w = (m @ m.T).tocsr()
+    return (m @ m.T).tocsr()
+
+
+def _knn_graph(frames: torch.Tensor, k: int) -> sp.csr_matrix:
+    """Each row's k nearest other rows (squared Euclidean distance; ties by index)."""
+    size = len(frames)
+    k = min(k, size - 1)
+    norms = (frames * frames).sum(1)
+    cols = []
+    for lo in range(0, size, KNN_CHUNK):
+        block = frames[lo : lo + KNN_CHUNK]
+        d = norms[lo : lo + KNN_CHUNK, None] - 2.0 * block @ frames.T + norms[None]
+        d[torch.arange(len(block)), torch.arange(lo, lo + len(block))] = float("inf")   # not itself
+        cols.append(torch.topk(d, k, dim=1, largest=False).indices)
+    cols = torch.cat(cols).numpy().ravel()
+    rows = np.repeat(np.arange(size), k)
+    return sp.csr_matrix((np.ones(len(rows), np.float32), (rows, cols)), shape=(size, size))
+
+
+def eigenmap(data: Dataset, n_z: int, graph: str = "overlap",
+             neighbours: int = 10) -> tuple[torch.Tensor, torch.Tensor]:
+    """(targets [2N, n_z] float32, mask [2N] bool): rows 0..N-1 for data.x, N..2N-1 for
+    data.x_next. The map is of the graph's largest connected component (mask True); the other
+    observations (an agent hidden under an obstacle and its transition, typically) get no target."""
+    if graph not in GRAPHS:
+        raise ValueError(f"env.eigenmap_graph: unknown graph {graph!r}; valid: {', '.join(GRAPHS)}")
+    n = len(data)
+    frames = torch.cat([as_float_images(data.x), as_float_images(data.x_next)]).reshape(2 * n, -1)
+    w = _overlap_graph(frames) if graph == "overlap" else _knn_graph(frames, neighbours)
     rows = np.arange(n)
     t = sp.csr_matrix((np.ones(n, np.float32), (rows, rows + n)), shape=(2 * n, 2 * n))
     w = (w + t + t.T).tocsr()
@@ -49,11 +78,11 @@ def eigenmap(data: Dataset, n_z: int) -> tuple[torch.Tensor, torch.Tensor]:
     w.eliminate_zeros()
     w.data[:] = 1.0
     degree = np.asarray(w.sum(1)).ravel()                              # [2N]
-    if degree.mean() > MAX_MEAN_DEGREE:
+    if graph == "overlap" and degree.mean() > MAX_MEAN_DEGREE:
         raise ValueError(f"env.eigenmap_epochs: the observations' overlap graph has "
                          f"{degree.mean():.0f} edges per node (limit {MAX_MEAN_DEGREE}); the "
-                         f"eigenmap start is meant for sparse images such as planar's; set "
-                         f"env.eigenmap_epochs=0")
+                         f"overlap graph is meant for sparse images such as planar's; set "
+                         f"env.eigenmap_graph=knn, or env.eigenmap_epochs=0")
     _, labels = sp.csgraph.connected_components(w, directed=False)
     keep = labels == np.bincount(labels).argmax()                      # [2N]
     if not keep.all():

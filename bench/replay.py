@@ -125,12 +125,19 @@ def replan(run: LoadedRun, generator: torch.Generator):
                         generator, run.device)
 
 
-def held_out_set(run: LoadedRun):
-    """The run's held-out split, from its results folder's cache (made again if missing)."""
+def split_set(run: LoadedRun, split: str):
+    """The run's train or test split, from its results folder's cache (made again if missing)."""
     from bench.data import load_or_generate
 
-    return load_or_generate(run.domain, derived_sizes(run.cfg).n_test, int(run.cfg.seed), "test",
+    sizes = derived_sizes(run.cfg)
+    n = sizes.n_train if split == "train" else sizes.n_test
+    return load_or_generate(run.domain, n, int(run.cfg.seed), split,
                             rundirs.cache_dir(run.results_root))
+
+
+def held_out_set(run: LoadedRun):
+    """The run's held-out split (bench.evaluate's metrics are measured on it)."""
+    return split_set(run, "test")
 
 
 def record_from_checkpoint(path: Path) -> tuple[dict, object]:

@@ -34,7 +34,7 @@ from bench.models import MODELS, build_model
 from bench.parallel import train_parallel
 from bench.recording import ArtifactsFailed, record_run
 from bench.rundirs import (CheckpointError, cache_dir, checkpoint_path, existing_run_of,
-                           group_checkpoint, has_config, load_checkpoint, read_config,
+                           group_checkpoint, has_config, load_checkpoint, load_config,
                            read_metrics, run_dir, save_checkpoint, stage_dir, versions,
                            write_config, write_metrics, write_train_log)
 from bench.stages import stage
@@ -225,7 +225,7 @@ def _begin(cfg) -> _Run | dict:
     metrics = read_metrics(existing) if not cfg.overwrite else None
     if metrics is not None:
         if metrics.get("status") == "ok":
-            if _results_key(read_config(existing)) != _results_key(cfg):
+            if _results_key(load_config(existing)) != _results_key(cfg):
                 raise ValueError(
                     f"{existing} holds a finished run made with another config (profile "
                     f"{metrics.get('profile')!r}, precision {metrics.get('precision', 'fp32')!r}; "
@@ -291,7 +291,8 @@ def _eigenmap_start(run: _Run, train_set) -> None:
     if epochs <= 0:
         return
     t0 = time.perf_counter()
-    targets, mask = eigenmap(train_set, int(run.cfg.env.n_z))
+    targets, mask = eigenmap(train_set, int(run.cfg.env.n_z), graph=str(run.cfg.env.eigenmap_graph),
+                             neighbours=int(run.cfg.env.eigenmap_neighbours))
     run.metrics["eigenmap_error"] = fit_encoder_to(
         run.model, train_set, targets, mask, epochs=epochs, batch_size=int(run.cfg.profile.batch_size),
         lr=float(run.cfg.profile.lr), device=run.device, progress=run.cfg.progress,
@@ -354,7 +355,9 @@ def _record(run: _Run) -> None:
 
 def _results_key(cfg) -> str:
     """The part of the config that determines a run's results (not threads, progress, ...),
-    the resolved precision included (a run from before precision existed was fp32)."""
+    the resolved precision included (a run from before precision existed was fp32). A stored
+    config is compared as load_config reads it, over the schema: a key added to the code since
+    the run was made holds its default, which is what the run did."""
     return OmegaConf.to_yaml(OmegaConf.masked_copy(cfg, ["model", "env", "profile", "plan",
                                                          "noise", "seed"]), resolve=True) + \
         f"precision: {cfg.get('precision', 'fp32')}\n"
@@ -365,7 +368,7 @@ def _resume_state(stage: Path, cfg) -> dict | None:
     ckpt = checkpoint_path(stage)
     if not (ckpt.exists() and has_config(stage)):
         return None
-    if _results_key(read_config(stage)) != _results_key(cfg):
+    if _results_key(load_config(stage)) != _results_key(cfg):
         log.info("discarding %s: it was started with another config", stage)
         return None
     try:

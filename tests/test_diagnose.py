@@ -93,3 +93,19 @@ def test_replanning_as_run_gives_the_runs_episode_and_other_settings_apply(tmp_p
         replan_with(run, ["model.params.kl_lambda=1"], out=io.StringIO())
     with pytest.raises(ValueError, match="has no 'plan.nothing'"):
         replan_with(run, ["plan.nothing=1"], out=io.StringIO())
+
+
+def test_eigenmap_targets_are_scored_against_the_state_per_graph(tmp_path):
+    from bench import rundirs
+    from bench.diagnose import eigenmap_r2
+
+    assert main(["run", "model=e2c", *SMOKE, f"results_dir={tmp_path}"]) == 0
+    run = rundirs.run_path(tmp_path, "smoke", "pendulum", "e2c", 0, 0)
+    out = io.StringIO()
+    result = eigenmap_r2(run, ["knn:8", "knn:30"], out=out)
+    assert set(result) == {"knn:8", "knn:30"} and all(len(r2) == 3 for r2 in result.values())
+    assert all(r <= 1.0 + 1e-9 for r2 in result.values() for r in r2)
+    assert result["knn:8"] != result["knn:30"] and "eigenmap knn:8: R^2 per feature" in out.getvalue()
+    for bad in ("knn", "knn:0", "ring:3"):
+        with pytest.raises(ValueError, match="give overlap or knn:K"):
+            eigenmap_r2(run, [bad], out=io.StringIO())

@@ -74,6 +74,39 @@ def test_dense_images_are_refused_with_the_setting_to_change():
         eigenmap(dense, 2)
 
 
+def _pole_ring(n=500, seed=0) -> Dataset:
+    """A thick pole from the image's centre at a random angle, one small random turn per step:
+    every image overlaps every other one at the pivot, as the pendulum's do."""
+    rng = np.random.default_rng(seed)
+    theta = rng.uniform(-np.pi, np.pi, n)
+    theta_next = theta + rng.uniform(-0.1, 0.1, n)
+    yy, xx = np.mgrid[0:SIDE, 0:SIDE] - (SIDE - 1) / 2
+
+    def draw(angles):   # anti-aliased edges (hard ones distort pixel distances: R^2 0.62 here)
+        along = xx[None] * np.cos(angles)[:, None, None] + yy[None] * np.sin(angles)[:, None, None]
+        across = -xx[None] * np.sin(angles)[:, None, None] + yy[None] * np.cos(angles)[:, None, None]
+        ink = np.clip(2.0 - np.abs(across), 0, 1) * np.clip(along + 1.0, 0, 1)
+        return torch.as_tensor(np.rint(ink * 255)[:, None], dtype=torch.uint8)
+
+    s, s_next = (torch.as_tensor(np.stack([np.cos(a), np.sin(a)], 1)) for a in (theta, theta_next))
+    return Dataset(x=draw(theta), u=torch.zeros(n, 1), x_next=draw(theta_next), s=s, s_next=s_next)
+
+
+def test_the_knn_graph_maps_overlapping_images_onto_their_circle():
+    data = _pole_ring()
+    with pytest.raises(ValueError, match="env.eigenmap_graph=knn"):
+        eigenmap(data, 2)                                          # the overlap graph refuses them
+    targets, mask = eigenmap(data, 2, graph="knn", neighbours=8)
+    assert mask.all()
+    # the circle's first two Laplacian eigenvectors are its cosine and sine: an affine read-out
+    # of (cos, sin) of the angle from the two targets
+    assert linear_r2(targets.double(), torch.cat([data.s, data.s_next])) > 0.9
+    shuffled = linear_r2(targets.double()[torch.randperm(len(targets))], torch.cat([data.s, data.s_next]))
+    assert shuffled < 0.1                                          # the check can fail
+    with pytest.raises(ValueError, match="valid: overlap, knn"):
+        eigenmap(data, 2, graph="ring")
+
+
 def test_fitting_moves_only_the_encoder_towards_the_targets():
     data = _grid_walk(n=200)
     targets, mask = eigenmap(data, 2)
@@ -94,6 +127,10 @@ def test_fitting_moves_only_the_encoder_towards_the_targets():
 def test_a_negative_eigenmap_epochs_is_rejected_and_planar_has_it_off():
     with pytest.raises(ConfigError, match="env.eigenmap_epochs"):
         validate(compose(["env.eigenmap_epochs=-1"]))
+    with pytest.raises(ConfigError, match="valid: overlap or knn"):
+        validate(compose(["env.eigenmap_graph=ring"]))
+    with pytest.raises(ConfigError, match="env.eigenmap_neighbours"):
+        validate(compose(["env.eigenmap_neighbours=0"]))
     assert compose(["env=planar"]).env.eigenmap_epochs == 0
 
 

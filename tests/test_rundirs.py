@@ -127,3 +127,21 @@ def test_the_metrics_file_round_trips(tmp_path):
     assert rundirs.read_metrics(tmp_path) is None
     with pytest.raises(ValueError):
         rundirs.load_metrics(tmp_path)
+
+
+def test_a_run_made_before_a_config_key_existed_is_still_this_config(tmp_path, capsys):
+    """A key added to the schema later holds its default for the old run (what it did): the run
+    is reused, not refused as another config; a changed value still is another config."""
+    from omegaconf import OmegaConf
+
+    assert main(["run", *RANDOM, "profile=smoke", f"results_dir={tmp_path}"]) == 0
+    run = rundirs.run_path(tmp_path, "smoke", "planar", "random", 0, 0)
+    stored = rundirs.read_config(run)
+    del stored.env["eigenmap_graph"], stored.env["eigenmap_neighbours"]   # as written before them
+    OmegaConf.save(stored, run / "config.yaml")
+    capsys.readouterr()
+    assert main(["run", *RANDOM, "profile=smoke", f"results_dir={tmp_path}"]) == 0
+    assert "already done" in capsys.readouterr().err
+    assert main(["run", *RANDOM, "profile=smoke", "env.eigenmap_neighbours=3",
+                 f"results_dir={tmp_path}"]) == 2
+    assert "another config" in capsys.readouterr().err
