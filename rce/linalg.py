@@ -26,6 +26,16 @@ def rank_one_apply(w: Tensor, r: Tensor, x: Tensor) -> Tensor:
     return x + w * (r * x).sum(-1, keepdim=True)
 
 
+# |det| below which rank_one_logabsdet reads the floor: an exactly singular I + w r^T is a
+# rounding artefact (a measure-zero set in exact arithmetic), which bf16 network outputs make
+# reachable. Measured: a bf16 E2C pendulum run (quick, seed 0) hit 1 + r^T w == 0.0 exactly in
+# one sample at epoch 51, batch 132, and its loss became inf (README, Precision).
+LOGABSDET_FLOOR = 1e-6
+
+
 def rank_one_logabsdet(w: Tensor, r: Tensor) -> Tensor:
-    """log|det(I + w r^T)| = log|1 + r^T w| (matrix determinant lemma) -> [B]."""
-    return torch.log(torch.abs(1.0 + (r * w).sum(-1)))
+    """log|det(I + w r^T)| = log|1 + r^T w| (matrix determinant lemma) -> [B], with |det|
+    floored at LOGABSDET_FLOOR (there the value is log(floor) and the gradient 0): E2C's w and r
+    are unconstrained, so its transition can pass through a singular A. Above the floor the
+    value is exactly the unfloored one; RCE's w, r >= 0 give |det| >= 1."""
+    return torch.log(torch.abs(1.0 + (r * w).sum(-1)).clamp_min(LOGABSDET_FLOOR))
