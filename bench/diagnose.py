@@ -187,7 +187,7 @@ def eigenmap_r2(run_dir: Path, graphs: list[str], out=sys.stdout) -> dict:
         if graph not in ("overlap", "knn") or (graph == "knn") != k.isdigit() or k == "0":
             raise ValueError(f"--eigenmap {spec!r}: give overlap or knn:K with K an integer >= 1")
         targets, mask = eigenmap(train, int(run.cfg.env.n_z), graph=graph,
-                                 neighbours=int(k or 1))
+                                 neighbours=int(k) if k else None)
         z, f = targets[mask].double().numpy(), features[mask.numpy()]
         r2 = AffineReadout(z, f).r2(z, f).numpy()
         result[spec] = r2.tolist()

@@ -46,7 +46,7 @@ def _overlap_graph(frames: torch.Tensor) -> sp.csr_matrix:
 
 
 def _knn_graph(frames: torch.Tensor, k: int) -> sp.csr_matrix:
-    """Each row's k nearest other rows (squared Euclidean distance; ties by index)."""
+    """Each row's k nearest other rows (squared Euclidean distance), as a 0/1 matrix."""
     size = len(frames)
     k = min(k, size - 1)
     norms = (frames * frames).sum(1)
@@ -62,12 +62,14 @@ def _knn_graph(frames: torch.Tensor, k: int) -> sp.csr_matrix:
 
 
 def eigenmap(data: Dataset, n_z: int, graph: str = "overlap",
-             neighbours: int = 10) -> tuple[torch.Tensor, torch.Tensor]:
+             neighbours: int | None = None) -> tuple[torch.Tensor, torch.Tensor]:
     """(targets [2N, n_z] float32, mask [2N] bool): rows 0..N-1 for data.x, N..2N-1 for
     data.x_next. The map is of the graph's largest connected component (mask True); the other
     observations (an agent hidden under an obstacle and its transition, typically) get no target."""
     if graph not in GRAPHS:
         raise ValueError(f"env.eigenmap_graph: unknown graph {graph!r}; valid: {', '.join(GRAPHS)}")
+    if graph == "knn" and not (neighbours and neighbours >= 1):
+        raise ValueError(f"env.eigenmap_neighbours: the knn graph needs k >= 1, got {neighbours!r}")
     n = len(data)
     frames = torch.cat([as_float_images(data.x), as_float_images(data.x_next)]).reshape(2 * n, -1)
     w = _overlap_graph(frames) if graph == "overlap" else _knn_graph(frames, neighbours)

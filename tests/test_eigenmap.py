@@ -148,3 +148,13 @@ def test_a_run_with_the_eigenmap_start_records_its_fit(tmp_path, parallel):
     plain = execute_all(compose(["model=e2c", "env=planar", "profile=smoke", "record=false",
                                  "progress=false", f"results_dir={tmp_path / 'plain'}"]))
     assert "eigenmap_error" not in plain[0]
+
+
+def test_a_pendulum_run_starts_from_the_knn_eigenmap(tmp_path):
+    from bench.runner import execute_all
+
+    cfg = compose(["model=rce", "env=pendulum", "profile=smoke", "env.eigenmap_epochs=2",
+                   "env.eigenmap_graph=knn", "record=false", "progress=false",
+                   f"results_dir={tmp_path}"])
+    (metrics,) = execute_all(cfg)
+    assert metrics["status"] == "ok" and np.isfinite(metrics["eigenmap_error"])
