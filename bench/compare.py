@@ -9,7 +9,6 @@ seed noise). Success is a rate over the runs' episodes (%), its std that of the 
 """
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import pandas as pd
@@ -51,7 +50,7 @@ def compare(dir_a: str | Path, dir_b: str | Path, env: str | None = None) -> str
     lines = [f"A: {dir_a} ({prec(a)}); B: {dir_b} ({prec(b)}). Cells: A mean ± std -> B mean; "
              f"'*' where B's mean is more than one A std from A's mean.", "",
              "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    outside = total = 0
+    outside = total = unmeasured = 0
     several = len({k[3] for k in shared}) > 1      # profiles: say which where there are several
     for key in shared:
         rows_a, rows_b = groups_a[key], groups_b[key]
@@ -64,11 +63,18 @@ def compare(dir_a: str | Path, dir_b: str | Path, env: str | None = None) -> str
             if va.empty or vb.empty:
                 out.append("—")
                 continue
-            mean_a, std_a, mean_b = va.mean(), va.std(ddof=1) if len(va) > 1 else math.nan, vb.mean()
-            far = not (abs(mean_b - mean_a) <= (std_a if math.isfinite(std_a) else 0.0))
+            mean_a, mean_b = va.mean(), vb.mean()
+            if len(va) < 2:            # one A seed: no spread to measure B against
+                unmeasured += 1
+                out.append(f"{mean_a:.4g} (1 seed) -> {mean_b:.4g}")
+                continue
+            std_a = va.std(ddof=1)
+            far = not (abs(mean_b - mean_a) <= std_a)
             outside += far
             total += 1
             out.append(f"{mean_a:.4g} ± {std_a:.2g} -> {mean_b:.4g}{' *' if far else ''}")
         lines.append("| " + " | ".join(out) + " |")
-    lines += ["", f"{total - outside} of {total} cells of B within one A standard deviation"]
+    lines += ["", f"{total - outside} of {total} cells of B within one A standard deviation"
+              + (f"; {unmeasured} cell(s) with one A seed, so no A std to compare with"
+                 if unmeasured else "")]
     return "\n".join(lines)

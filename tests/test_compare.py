@@ -30,6 +30,17 @@ def test_cells_side_by_side_with_the_one_std_criterion(tmp_path):
     assert text.endswith("2 of 4 cells of B within one A standard deviation")
 
 
+def test_a_cell_with_one_seed_in_a_has_no_std_to_be_outside_of(tmp_path):
+    a, b = folders(tmp_path)
+    write_run(a, "e2c", 0, 0, (2.0, 2.0, 2.0, 0.0), precision="fp32")
+    text = compare(a, b)
+    (row,) = [ln for ln in text.splitlines() if ln.startswith("| planar | 0 | E2C")]
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    assert cells[3] == "1 / 1" and cells[4] == "2 (1 seed) -> 1" and "*" not in row
+    assert text.endswith("2 of 4 cells of B within one A standard deviation; 4 cell(s) with one "
+                         "A seed, so no A std to compare with")
+
+
 def test_compare_command_and_its_bad_input(tmp_path, capsys):
     a, b = folders(tmp_path)
     assert main(["compare", str(a), str(b), "env=planar"]) == 0
