@@ -59,6 +59,9 @@ class BlurConfig:
     fraction: float = 0.3
 
 
+EIGENMAP_GRAPHS = ("overlap", "knn")     # env.eigenmap_graph (bench/eigenmap.py)
+
+
 @dataclass
 class EnvConfig:
     name: str = MISSING
@@ -220,8 +223,8 @@ def validate(cfg) -> None:
            "a float in [0, 1] (the share of the epochs over which the blur shrinks to none)")
     _check(cfg.env.eigenmap_epochs >= 0, "env.eigenmap_epochs", cfg.env.eigenmap_epochs,
            "an integer >= 0 (0: off)")
-    _check(cfg.env.eigenmap_graph in ("overlap", "knn"), "env.eigenmap_graph",
-           cfg.env.eigenmap_graph, "overlap or knn")
+    _check(cfg.env.eigenmap_graph in EIGENMAP_GRAPHS, "env.eigenmap_graph",
+           cfg.env.eigenmap_graph, " or ".join(EIGENMAP_GRAPHS))
     _check(cfg.env.eigenmap_neighbours >= 1, "env.eigenmap_neighbours", cfg.env.eigenmap_neighbours,
            "an integer >= 1")
     _check(cfg.plan.episodes >= 1, "plan.episodes", cfg.plan.episodes, "an integer >= 1")

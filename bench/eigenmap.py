@@ -28,13 +28,13 @@ import scipy.sparse.linalg as sla
 import torch
 from tqdm.auto import tqdm
 
+from bench.config import EIGENMAP_GRAPHS as GRAPHS
 from bench.data import Dataset, as_float_images
 from rce.latent import LatentModel
 
 log = logging.getLogger(__name__)
 
 MAX_MEAN_DEGREE = 200   # edges per node beyond which the overlap graph says little about nearness
-GRAPHS = ("overlap", "knn")
 KNN_CHUNK = 1024        # rows of the pairwise distance matrix computed at once
 
 
@@ -46,7 +46,8 @@ def _overlap_graph(frames: torch.Tensor) -> sp.csr_matrix:
 
 
 def _knn_graph(frames: torch.Tensor, k: int) -> sp.csr_matrix:
-    """Each row's k nearest other rows (squared Euclidean distance), as a 0/1 matrix."""
+    """Each row's k nearest other rows (squared Euclidean distance), as a symmetric 0/1
+    matrix: an edge where either end chose the other."""
     size = len(frames)
     k = min(k, size - 1)
     norms = (frames * frames).sum(1)
@@ -58,7 +59,8 @@ def _knn_graph(frames: torch.Tensor, k: int) -> sp.csr_matrix:
         cols.append(torch.topk(d, k, dim=1, largest=False).indices)
     cols = torch.cat(cols).numpy().ravel()
     rows = np.repeat(np.arange(size), k)
-    return sp.csr_matrix((np.ones(len(rows), np.float32), (rows, cols)), shape=(size, size))
+    chosen = sp.csr_matrix((np.ones(len(rows), np.float32), (rows, cols)), shape=(size, size))
+    return chosen.maximum(chosen.T).tocsr()
 
 
 def eigenmap(data: Dataset, n_z: int, graph: str = "overlap",

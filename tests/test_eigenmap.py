@@ -98,6 +98,10 @@ def test_the_knn_graph_maps_overlapping_images_onto_their_circle():
         eigenmap(data, 2)                                          # the overlap graph refuses them
     targets, mask = eigenmap(data, 2, graph="knn", neighbours=8)
     assert mask.all()
+    from bench.eigenmap import _knn_graph
+    from bench.data import as_float_images
+    w = _knn_graph(as_float_images(data.x).reshape(len(data), -1), 8)
+    assert (w != w.T).nnz == 0 and w.diagonal().sum() == 0   # undirected, no self-loops
     # the circle's first two Laplacian eigenvectors are its cosine and sine: an affine read-out
     # of (cos, sin) of the angle from the two targets
     assert linear_r2(targets.double(), torch.cat([data.s, data.s_next])) > 0.9
