@@ -149,9 +149,11 @@ def replan_with(run_dir: Path, overrides: list[str], out=sys.stdout) -> dict:
 
 def _group(cfg) -> str:
     """What a run's replanned episodes pool with: runs that differ only in their seed."""
-    params = cfg.model.get("params") or {}
-    variant = params.get("variant")
-    extra = "".join(f" {k}={params[k]}" for k in ("kl_lambda",) if k in params)
+    params = dict(cfg.model.get("params") or {})
+    variant = params.pop("variant", None)
+    extra = "".join(f" {k}={v}" for k, v in params.items())
+    if cfg.env.eigenmap_epochs:
+        extra += f" eigenmap={cfg.env.eigenmap_graph}"
     return (f"{cfg.env.name} {cfg.model.name}{' ' + variant if variant else ''}{extra} "
             f"noise {float(cfg.noise):g} [{cfg.profile.name}, {cfg.precision}]")
 
