@@ -355,12 +355,12 @@ def _record(run: _Run) -> None:
 
 def _results_key(cfg) -> str:
     """The part of the config that determines a run's results (not threads, progress, ...),
-    the resolved precision included (a run from before precision existed was fp32). A stored
-    config is compared as load_config reads it, over the schema: a key added to the code since
-    the run was made holds its default, which is what the run did."""
+    the resolved precision included. A stored config is compared as load_config reads it, over
+    the schema: a key added to the code since the run was made holds its default, which is what
+    the run did (a run from before precision existed was fp32, the schema's default)."""
     return OmegaConf.to_yaml(OmegaConf.masked_copy(cfg, ["model", "env", "profile", "plan",
-                                                         "noise", "seed"]), resolve=True) + \
-        f"precision: {cfg.get('precision', 'fp32')}\n"
+                                                         "noise", "seed", "precision"]),
+                             resolve=True)
 
 
 def _resume_state(stage: Path, cfg) -> dict | None:

@@ -138,6 +138,7 @@ def test_a_run_made_before_a_config_key_existed_is_still_this_config(tmp_path, c
     run = rundirs.run_path(tmp_path, "smoke", "planar", "random", 0, 0)
     stored = rundirs.read_config(run)
     del stored.env["eigenmap_graph"], stored.env["eigenmap_neighbours"]   # as written before them
+    del stored["precision"]                          # a run from before precision existed: fp32
     OmegaConf.save(stored, run / "config.yaml")
     capsys.readouterr()
     assert main(["run", *RANDOM, "profile=smoke", f"results_dir={tmp_path}"]) == 0
