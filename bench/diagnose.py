@@ -176,7 +176,8 @@ def replan_summary(results: list[dict]) -> list[str]:
 def eigenmap_r2(run_dir: Path, graphs: list[str], out=sys.stdout) -> dict:
     """Per graph spec ("overlap" or "knn:K"): the R^2 per regression feature of the affine
     read-out of the eigenmap of the run's training set (x_t and x_{t+1} with their states)."""
-    from bench.eigenmap import GRAPHS, eigenmap
+    from bench.config import EIGENMAP_GRAPHS
+    from bench.eigenmap import eigenmap
     from bench.evaluate import AffineReadout
     from bench.replay import load_run, split_set
 
@@ -186,7 +187,7 @@ def eigenmap_r2(run_dir: Path, graphs: list[str], out=sys.stdout) -> dict:
     result = {}
     for spec in graphs:
         graph, _, k = spec.partition(":")
-        if graph not in GRAPHS or (graph == "knn") != k.isdigit() or k == "0":
+        if graph not in EIGENMAP_GRAPHS or (graph == "knn") != k.isdigit() or k == "0":
             raise ValueError(f"--eigenmap {spec!r}: give overlap or knn:K with K an integer >= 1")
         targets, mask = eigenmap(train, int(run.cfg.env.n_z), graph=graph,
                                  neighbours=int(k) if k else None)

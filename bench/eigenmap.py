@@ -28,7 +28,7 @@ import scipy.sparse.linalg as sla
 import torch
 from tqdm.auto import tqdm
 
-from bench.config import EIGENMAP_GRAPHS as GRAPHS
+from bench.config import EIGENMAP_GRAPHS
 from bench.data import Dataset, as_float_images
 from rce.latent import LatentModel
 
@@ -68,8 +68,8 @@ def eigenmap(data: Dataset, n_z: int, graph: str = "overlap",
     """(targets [2N, n_z] float32, mask [2N] bool): rows 0..N-1 for data.x, N..2N-1 for
     data.x_next. The map is of the graph's largest connected component (mask True); the other
     observations (an agent hidden under an obstacle and its transition, typically) get no target."""
-    if graph not in GRAPHS:
-        raise ValueError(f"env.eigenmap_graph: unknown graph {graph!r}; valid: {', '.join(GRAPHS)}")
+    if graph not in EIGENMAP_GRAPHS:
+        raise ValueError(f"env.eigenmap_graph: unknown graph {graph!r}; valid: {', '.join(EIGENMAP_GRAPHS)}")
     if graph == "knn" and not (neighbours and neighbours >= 1):
         raise ValueError(f"env.eigenmap_neighbours: the knn graph needs k >= 1, got {neighbours!r}")
     n = len(data)
