@@ -125,6 +125,7 @@ def replan_with(run_dir: Path, overrides: list[str], out=sys.stdout) -> dict:
     scored on the true system: does the planner, not the model, hold a run back?"""
     from omegaconf import OmegaConf
 
+    from bench import rundirs
     from bench.replay import load_run, planning_generator, replan
 
     run = load_run(run_dir)
@@ -140,33 +141,51 @@ def replan_with(run_dir: Path, overrides: list[str], out=sys.stdout) -> dict:
     result = {"plan_loss": float(np.mean(episode.plan_loss)), "success": float(np.mean(episode.success)),
               "final_goal_error": float(np.mean(episode.final_error)),
               "episodes_succeeded": int(np.sum(episode.success)),
-              "episodes": int(np.size(episode.success)), "group": _group(run.cfg)}
+              "episodes": int(np.size(episode.success)), "label": _label(run.cfg),
+              "identity": rundirs.identity(run.cfg, without=("seed",))}
     print(f"{run_dir} {' '.join(overrides) or '(as run)'}: plan loss {result['plan_loss']:.2f}, "
           f"success {result['success']:.2f}, final goal error {result['final_goal_error']:.2f}",
           file=out)
     return result
 
 
-def _group(cfg) -> str:
-    """What a run's replanned episodes pool with: runs that differ only in their seed."""
-    params = dict(cfg.model.get("params") or {})
-    variant = params.pop("variant", None)
-    extra = "".join(f" {k}={v}" for k, v in params.items())
-    if cfg.env.eigenmap_epochs:
-        extra += f" eigenmap={cfg.env.eigenmap_graph}"
-    return (f"{cfg.env.name} {cfg.model.name}{' ' + variant if variant else ''}{extra} "
+def _label(cfg) -> str:
+    """The settings a reader names a run by (the rest of its identity is in its config)."""
+    variant = (cfg.model.get("params") or {}).get("variant")
+    return (f"{cfg.env.name} {cfg.model.name}{' ' + variant if variant else ''} "
             f"noise {float(cfg.noise):g} [{cfg.profile.name}, {cfg.precision}]")
 
 
+def _flat(tree, prefix: str = "") -> dict:
+    if not isinstance(tree, dict):
+        return {prefix: tree}
+    flat = {}
+    for key, value in tree.items():
+        flat.update(_flat(value, f"{prefix}{key}." if isinstance(value, dict) else f"{prefix}{key}"))
+    return flat
+
+
 def replan_summary(results: list[dict]) -> list[str]:
-    """One line per group of replanned runs: episodes that succeed out of all (pooled), and
-    the mean ± std over the runs of their success rate and planning loss."""
+    """One line per group of replanned runs, the runs that differ only in their seed (their
+    identity without the seed): episodes that succeed out of all (pooled), and the mean ± std
+    over the runs of their success rate and planning loss. Each group is named by its label
+    and, where groups share a label, by the settings in which the groups differ."""
+    import json
+
+    groups: dict[str, list[dict]] = {}
+    for r in results:
+        groups.setdefault(json.dumps(r["identity"], sort_keys=True, default=str), []).append(r)
     lines = []
-    for group in dict.fromkeys(r["group"] for r in results):
-        rs = [r for r in results if r["group"] == group]
+    for rs in groups.values():
+        label = rs[0]["label"]
+        twins = [_flat(g[0]["identity"]) for g in groups.values() if g[0]["label"] == label]
+        if len(twins) > 1:   # name the settings in which the groups of this label differ
+            flat = _flat(rs[0]["identity"])
+            label += "".join(f" {k}={flat.get(k, '-')}" for k in sorted({k for f in twins for k in f})
+                             if any(f.get(k, "-") != flat.get(k, "-") for f in twins))
         rate, loss = (np.array([r[k] for r in rs]) for k in ("success", "plan_loss"))
         spread = lambda a: f" ± {np.std(a, ddof=1):.2g}" if len(a) > 1 else ""  # noqa: E731
-        lines.append(f"{group}: {sum(r['episodes_succeeded'] for r in rs)}/"
+        lines.append(f"{label}: {sum(r['episodes_succeeded'] for r in rs)}/"
                      f"{sum(r['episodes'] for r in rs)} episodes succeed over {len(rs)} run(s); "
                      f"success per run {rate.mean():.2f}{spread(rate)}, planning loss "
                      f"{loss.mean():.4g}{spread(loss)}")

@@ -220,6 +220,25 @@ def load_config(run: str | Path):
     return OmegaConf.merge(base, read_config(run))
 
 
+IDENTITY_KEYS = ("model", "env", "profile", "plan", "noise", "seed", "precision")
+
+
+def identity(cfg, without: tuple[str, ...] = ()) -> dict:
+    """A run's identity: the part of its config that determines its results (not threads,
+    progress, ...), the resolved precision included, as a plain dict; `without` leaves keys out
+    (without=("seed",): what runs that differ only in their seed share). Compare a stored config
+    as load_config reads it, over the schema: a key added to the code since the run was made
+    holds its default, which is what the run did (a run from before precision existed was fp32,
+    the schema's default)."""
+    from omegaconf import OmegaConf
+
+    unknown = set(without) - set(IDENTITY_KEYS)
+    if unknown:
+        raise ValueError(f"identity without {sorted(unknown)}: not identity keys {IDENTITY_KEYS}")
+    keys = [k for k in IDENTITY_KEYS if k not in without]
+    return OmegaConf.to_container(OmegaConf.masked_copy(cfg, keys), resolve=True)
+
+
 def has_config(run: str | Path) -> bool:
     return (Path(run) / CONFIG).is_file()
 

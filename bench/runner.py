@@ -34,7 +34,7 @@ from bench.models import MODELS, build_model
 from bench.parallel import train_parallel
 from bench.recording import ArtifactsFailed, record_run
 from bench.rundirs import (CheckpointError, cache_dir, checkpoint_path, existing_run_of,
-                           group_checkpoint, has_config, load_checkpoint, load_config,
+                           group_checkpoint, has_config, identity, load_checkpoint, load_config,
                            read_metrics, run_dir, save_checkpoint, stage_dir, versions,
                            write_config, write_metrics, write_train_log)
 from bench.stages import stage
@@ -225,7 +225,7 @@ def _begin(cfg) -> _Run | dict:
     metrics = read_metrics(existing) if not cfg.overwrite else None
     if metrics is not None:
         if metrics.get("status") == "ok":
-            if _results_key(load_config(existing)) != _results_key(cfg):
+            if identity(load_config(existing)) != identity(cfg):
                 raise ValueError(
                     f"{existing} holds a finished run made with another config (profile "
                     f"{metrics.get('profile')!r}, precision {metrics.get('precision', 'fp32')!r}; "
@@ -353,22 +353,12 @@ def _record(run: _Run) -> None:
                     "; ".join(err.failed.values()), run.final)
 
 
-def _results_key(cfg) -> str:
-    """The part of the config that determines a run's results (not threads, progress, ...),
-    the resolved precision included. A stored config is compared as load_config reads it, over
-    the schema: a key added to the code since the run was made holds its default, which is what
-    the run did (a run from before precision existed was fp32, the schema's default)."""
-    return OmegaConf.to_yaml(OmegaConf.masked_copy(cfg, ["model", "env", "profile", "plan",
-                                                         "noise", "seed", "precision"]),
-                             resolve=True)
-
-
 def _resume_state(stage: Path, cfg) -> dict | None:
     """The training state to resume from: a killed run's last checkpoint, if it is this run's."""
     ckpt = checkpoint_path(stage)
     if not (ckpt.exists() and has_config(stage)):
         return None
-    if _results_key(load_config(stage)) != _results_key(cfg):
+    if identity(load_config(stage)) != identity(cfg):
         log.info("discarding %s: it was started with another config", stage)
         return None
     try:

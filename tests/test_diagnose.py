@@ -83,12 +83,24 @@ def test_replanning_as_run_gives_the_runs_episode_and_other_settings_apply(tmp_p
     assert other["plan_loss"] != same["plan_loss"]
     three = replan_with(run, ["plan.episodes=3"], out=io.StringIO())
     assert three["episodes"] == 3 and three["episodes_succeeded"] == round(3 * three["success"])
-    assert same["episodes"] == 1 and same["group"] == three["group"] == \
-        "pendulum e2c kl_lambda=0.25 noise 0 [smoke, fp32]"
-    (line,) = replan_summary([same, three, {**three, "group": "other"}])[:1]
-    assert line.startswith(f"{same['group']}: {same['episodes_succeeded'] + three['episodes_succeeded']}"
-                           f"/4 episodes succeed over 2 run(s)")
-    assert f"planning loss {np.mean([same['plan_loss'], three['plan_loss']]):.4g}" in line
+    assert same["episodes"] == 1 and same["label"] == three["label"] == \
+        "pendulum e2c noise 0 [smoke, fp32]"
+    # pooled: the runs whose identity differs only in the seed; a run made with another
+    # eigenmap k, or re-planned with other settings, is a group of its own, named by what differs
+    assert same["identity"] != three["identity"] and "seed" not in three["identity"]
+    k = three["identity"]["env"]["eigenmap_neighbours"]
+    other_k = {**three, "identity": {**three["identity"],
+                                     "env": {**three["identity"]["env"], "eigenmap_neighbours": k + 1}}}
+    lines = replan_summary([three, dict(three), other_k, same])
+    assert len(lines) == 3
+    assert lines[0].startswith(f"{three['label']} env.eigenmap_neighbours={k} plan.episodes=3: "
+                               f"{2 * three['episodes_succeeded']}/6 episodes succeed over 2 run(s)")
+    assert lines[1].startswith(f"{three['label']} env.eigenmap_neighbours={k + 1} plan.episodes=3: ")
+    assert lines[2].startswith(f"{same['label']} env.eigenmap_neighbours={k} plan.episodes=1: ")
+    assert f"planning loss {three['plan_loss']:.4g}" in lines[0]
+    (alone,) = replan_summary([same, {**same, "plan_loss": same["plan_loss"] + 2}])
+    assert alone.startswith(f"{same['label']}: ")   # one group: the label alone
+    assert f"planning loss {same['plan_loss'] + 1:.4g}" in alone
     with pytest.raises(ValueError, match="KEY one of"):
         replan_with(run, ["model.params.kl_lambda=1"], out=io.StringIO())
     with pytest.raises(ValueError, match="has no 'plan.nothing'"):
