@@ -93,25 +93,37 @@ def execute(cfg) -> dict:
         run = _begin(cfg)
     if isinstance(run, dict):
         return run
-    try:
-        if run.entry.learned:
-            with stage("data", run.stage):
-                train_set = _load_data(run)
-            with stage("train", run.stage):
-                if run.resume is None:
-                    _eigenmap_start(run, train_set)
+    result = None
+    if run.entry.learned:
+        with stage("data", run.stage):
+            train_set = _load_data(run)
+        with stage("train", run.stage):
+            if run.resume is None:
+                _eigenmap_start(run, train_set)
+            try:
                 result = train(run.model, train_set, device=run.device, generator=run.generator,
                                resume=run.resume, **training_options(cfg),
                                save_state=lambda state: save_checkpoint(checkpoint_path(run.stage),
                                                                         state))
-            with stage("evaluate", run.stage):
-                _evaluate(run, result)
-        with stage("plan", run.stage):
-            _plan_run(run)
-    except TrainingDiverged as err:
-        _diverged(run, err)
+            except TrainingDiverged as err:
+                result = err
+    _evaluate_and_plan(run, result)
     with stage("write", run.stage):
         return _finish(run)
+
+
+def _evaluate_and_plan(run: _Run, result) -> None:
+    """What follows training, in the sequential and the parallel-seeds path alike. result:
+    train's result, the TrainingDiverged that stopped it (the run is recorded as failed, not
+    planned), or None for a planner that learns nothing (planned only)."""
+    if isinstance(result, TrainingDiverged):
+        _diverged(run, result)
+        return
+    if result is not None:
+        with stage("evaluate", run.stage):
+            _evaluate(run, result)
+    with stage("plan", run.stage):
+        _plan_run(run)
 
 
 def curriculum(cfg) -> BlurCurriculum:
@@ -162,15 +174,7 @@ def _execute_group(runs: list, todo: list[_Run]) -> list[dict]:
             device=todo[0].device, resume=resume, **training_options(todo[0].cfg),  # precision resolved
             save_state=lambda state: save_checkpoint(ckpt, {**state, "seeds": seeds}))
     for run, result in zip(todo, results):
-        try:
-            if isinstance(result, TrainingDiverged):
-                raise result
-            with stage("evaluate", run.stage):
-                _evaluate(run, result)
-            with stage("plan", run.stage):
-                _plan_run(run)
-        except TrainingDiverged as err:
-            _diverged(run, err)
+        _evaluate_and_plan(run, result)
     finished = {}
     for run in todo:
         with stage("write", run.stage):

@@ -150,3 +150,16 @@ def test_run_with_parallel_seeds_writes_each_seed(tmp_path):
         assert not list(run.parent.glob("*group_checkpoint*"))   # removed once the group is written
     bad = rce_bench("run", "train.parallel_seeds=0", f"results_dir={tmp_path}")
     assert bad.returncode == 2 and "train.parallel_seeds" in bad.stderr
+
+
+def test_a_parallel_group_whose_training_diverges_records_each_seed_as_failed(tmp_path):
+    from tests.test_cli import rce_bench
+
+    out = rce_bench("run", "model=e2c", "profile=smoke", "profile.lr=1e8", "profile.epochs=5",
+                    "train.parallel_seeds=2", f"results_dir={tmp_path}", "progress=false")
+    assert out.returncode == 1
+    for seed in (0, 1):
+        run = tmp_path / "runs" / "smoke" / "planar" / "e2c" / "noise=0" / f"seed={seed}"
+        metrics = json.loads((run / "metrics.json").read_text())
+        assert metrics["status"] == "failed" and "not finite" in metrics["reason"]
+        assert isinstance(metrics["failed_epoch"], int) and metrics["plan_loss"] is None
