@@ -31,7 +31,7 @@ from pathlib import Path
 # needs this one; UsageError and compose are re-exported here for the command line's callers
 from bench.config import (CONF_DIR, GROUPS, UsageError, check_group_overrides, compose,
                           experiment_overrides, group_options, one_paragraph, override_key)
-from bench.io import setup_logging
+from bench.io import process_defaults, setup_logging
 
 USAGE = __doc__.split("\n\n")[1]
 __all__ = ["CONF_DIR", "UsageError", "compose", "main"]
@@ -286,8 +286,7 @@ COMMANDS = {"run": cmd_run, "perf": cmd_perf, "sweep": cmd_sweep, "table": cmd_t
 
 
 def main(argv: list[str] | None = None) -> int:
-    # Headless MuJoCo rendering on the CPU: set where the process starts, before mujoco loads.
-    os.environ.setdefault("MUJOCO_GL", "egl")
+    process_defaults()   # headless rendering, huge pages: before mujoco and torch load
     args = sys.argv[1:] if argv is None else list(argv)
     if not args or args[0] in ("-h", "--help", "help"):
         print(USAGE)

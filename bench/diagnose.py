@@ -275,7 +275,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    import os
+    from bench.io import process_defaults
 
-    os.environ.setdefault("MUJOCO_GL", "egl")
+    process_defaults()
     sys.exit(main())

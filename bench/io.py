@@ -1,5 +1,5 @@
 """Atomic file writes (temp file + rename) and hashing helpers: a kill never leaves half a file;
-and the process's log format (messages on stderr)."""
+the process's log format (messages on stderr) and environment defaults."""
 from __future__ import annotations
 
 import hashlib
@@ -9,6 +9,23 @@ import os
 import tempfile
 from pathlib import Path
 from typing import Any, Callable
+
+
+# Set where a process starts (the CLI, a sweep's job, a script's main), before mujoco or torch
+# load; never by a library import. A value already in the environment wins.
+PROCESS_ENV = {
+    "MUJOCO_GL": "egl",            # headless MuJoCo rendering on the CPU (Mesa llvmpipe)
+    # torch's CPU allocator asks the kernel for 2 MB pages for tensors of 2 MB and more: far
+    # fewer page faults on the conv nets' large feature maps, which torch allocates afresh each
+    # step (bf16 cart-pole step 1.2x faster; README, Performance). Results are unchanged.
+    "THP_MEM_ALLOC_ENABLE": "1",
+}
+
+
+def process_defaults() -> None:
+    """The process environment rce-bench runs in (PROCESS_ENV), where it is not already set."""
+    for key, value in PROCESS_ENV.items():
+        os.environ.setdefault(key, value)
 
 
 def _current_umask() -> int:

@@ -40,6 +40,7 @@ import itertools
 import json
 import os
 import platform
+import resource
 import socket
 import subprocess
 import sys
@@ -196,8 +197,13 @@ def bench_train(env: str, model_name: str, batch: int, device, seconds: float,
     cycle = itertools.cycle(batches)
     with mixed_precision(model, precision):
         per_step, steps = timed(lambda: train_step(model.loss, opt, next(cycle)), device, seconds)
+        faults = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+        for _ in range(2):
+            train_step(model.loss, opt, next(cycle))
+        faults = (resource.getrusage(resource.RUSAGE_SELF).ru_minflt - faults) / 2
     return {"env": env, "model": model_name, "batch": batch, "precision": precision,
-            "step_ms": per_step * 1e3,
+            "step_ms": per_step * 1e3, "page_faults_per_step": faults,
+            "huge_pages": os.environ.get("THP_MEM_ALLOC_ENABLE", "0") == "1",
             "samples_per_s": batch / per_step, "mflop_per_sample": flops / 1e6,
             "gflops": flops * batch / per_step / 1e9, "steps": steps}
 
@@ -374,7 +380,8 @@ def run(opts: dict, stream=None) -> dict:
                             f"{r['samples_per_s']:8.0f} samples/s, {r['mflop_per_sample']:7.1f} "
                             f"MFLOP/sample, {r['gflops']:6.1f} GFLOP/s = "
                             f"{100 * r['fraction_of_peak']:4.1f}% of the {precision} peak "
-                            f"({r['step_ms']:.1f} ms/step)")
+                            f"({r['step_ms']:.1f} ms/step, {r['page_faults_per_step']:.0f} page "
+                            f"faults/step{'' if r['huge_pages'] else ', no huge pages'})")
     if "parallel" in parts:
         report["parallel"] = []
         for env in [e for e in envs if e in ("planar", "pendulum")] or envs[:1]:

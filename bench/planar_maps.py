@@ -9,7 +9,6 @@
 """
 from __future__ import annotations
 
-import os
 import sys
 from pathlib import Path
 
@@ -102,7 +101,9 @@ def _data(results_dir: Path, seed: int, noise: float) -> None:
 
 
 def main(argv: list[str]) -> None:
-    os.environ.setdefault("MUJOCO_GL", "egl")
+    from bench.io import process_defaults
+
+    process_defaults()
     if not argv:
         print(__doc__)
         raise SystemExit(2)

@@ -384,10 +384,11 @@ class Progress(threading.Thread):
 def task(cfg) -> float | None:
     """One job of a sweep, in a launcher's worker (a joblib process, a submitit job). Module-level
     so that launchers pickle it by reference."""
-    # headless rendering; the CLI sets it at start and workers inherit it, but a submitit job on
-    # a cluster node starts from the scheduler's environment
-    os.environ.setdefault("MUJOCO_GL", "egl")
-    from bench.io import setup_logging
+    # the process environment; the CLI sets it at start and workers inherit it, but a submitit
+    # job on a cluster node starts from the scheduler's environment
+    from bench.io import process_defaults, setup_logging
+
+    process_defaults()
     from bench.runner import execute_all, summary_lines
 
     setup_logging()

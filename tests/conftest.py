@@ -1,6 +1,6 @@
-"""The test process's start: headless MuJoCo rendering must be chosen before any test module
-imports mujoco (through bench or directly), whatever order pytest collects them in; the CLI
-does the same in bench.cli.main."""
-import os
+"""The test process's start: the process environment (headless MuJoCo rendering above all) must
+be chosen before any test module imports mujoco or torch (through bench or directly), whatever
+order pytest collects them in; the CLI does the same in bench.cli.main."""
+from bench.io import process_defaults
 
-os.environ.setdefault("MUJOCO_GL", "egl")
+process_defaults()

@@ -97,3 +97,21 @@ def test_unknown_command_and_list():
     assert rce_bench("fly").returncode == 2
     listing = rce_bench("list")
     assert listing.returncode == 0 and "model: e2c, oracle, random, rce" in listing.stdout
+
+
+def test_the_process_defaults_fill_only_what_the_environment_lacks(monkeypatch):
+    from bench.io import PROCESS_ENV, process_defaults
+
+    monkeypatch.delenv("THP_MEM_ALLOC_ENABLE", raising=False)
+    monkeypatch.setenv("MUJOCO_GL", "osmesa")
+    process_defaults()
+    assert os.environ["THP_MEM_ALLOC_ENABLE"] == PROCESS_ENV["THP_MEM_ALLOC_ENABLE"] == "1"
+    assert os.environ["MUJOCO_GL"] == "osmesa"   # a user's choice is kept
+    # the CLI process starts from them: a run's subprocess sees huge pages asked for
+    out = subprocess.run([sys.executable, "-c", "import os, bench.cli; bench.cli.main(['list']); "
+                          "print(os.environ['THP_MEM_ALLOC_ENABLE'], os.environ['MUJOCO_GL'])"],
+                         capture_output=True, text=True,
+                         env={k: v for k, v in os.environ.items()
+                              if k not in ("THP_MEM_ALLOC_ENABLE", "MUJOCO_GL")})
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split()[-2:] == ["1", "egl"]

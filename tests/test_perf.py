@@ -45,6 +45,7 @@ def test_report_has_every_measured_part(tmp_path):
         assert r["mflop_per_sample"] > 2 * 2 * 1600 * 300 / 1e6 and r["samples_per_s"] > 0
         assert r["fraction_of_peak"] == pytest.approx(
             r["gflops"] / written["peak"][precision]["gflops"])
+        assert r["page_faults_per_step"] >= 0 and isinstance(r["huge_pages"], bool)
     verdicts = {t["target"]: t["verdict"] for t in written["targets"]}
     assert len(verdicts) == len(perf.TARGETS)
     assert verdicts["planar iLQR episode (quick) <= 0.5 s"] == "not measured"   # no plan part
