@@ -31,15 +31,13 @@ def sweep_cmd(results: Path, overrides: list[str]) -> list[str]:
 
 def run_sweep(results: Path, overrides: list[str]) -> float:
     t0 = time.perf_counter()
-    subprocess.run(sweep_cmd(results, overrides), check=True, stdout=subprocess.DEVNULL,
-                   env={**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")})
+    subprocess.run(sweep_cmd(results, overrides), check=True, stdout=subprocess.DEVNULL)
     return time.perf_counter() - t0
 
 
 def killed_sweep(results: Path, overrides: list[str], after: float) -> None:
     proc = subprocess.Popen(sweep_cmd(results, overrides), stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL, start_new_session=True,
-                            env={**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")})
+                            stderr=subprocess.DEVNULL, start_new_session=True)
     try:
         proc.wait(timeout=after)
     except subprocess.TimeoutExpired:

@@ -175,12 +175,12 @@ def replan_summary(results: list[dict]) -> list[str]:
     groups: dict[str, list[dict]] = {}
     for r in results:
         groups.setdefault(json.dumps(r["identity"], sort_keys=True, default=str), []).append(r)
+    flats = {key: _flat(rs[0]["identity"]) for key, rs in groups.items()}
     lines = []
-    for rs in groups.values():
-        label = rs[0]["label"]
-        twins = [_flat(g[0]["identity"]) for g in groups.values() if g[0]["label"] == label]
+    for key, rs in groups.items():
+        label, flat = rs[0]["label"], flats[key]
+        twins = [flats[k] for k, g in groups.items() if g[0]["label"] == label]
         if len(twins) > 1:   # name the settings in which the groups of this label differ
-            flat = _flat(rs[0]["identity"])
             label += "".join(f" {k}={flat.get(k, '-')}" for k in sorted({k for f in twins for k in f})
                              if any(f.get(k, "-") != flat.get(k, "-") for f in twins))
         rate, loss = (np.array([r[k] for r in rs]) for k in ("success", "plan_loss"))
