@@ -32,7 +32,7 @@ MODELS = ("oracle", "random")
 def trajectories(cfg, seeds: int) -> dict:
     """{(model, noise): (states [T+1, S, ds], goals [S, ds])} over seeds 0..seeds-1: each seed's
     episode as its run plans it (bench.runner.plan_episode)."""
-    from bench.domains import build_domain
+    from bench.domains import domain_of
     from bench.models import MODELS as REGISTRY
     from bench.runner import plan_episode, with_seed
 
@@ -41,7 +41,7 @@ def trajectories(cfg, seeds: int) -> dict:
     for model in MODELS:
         for noise in noise_levels:
             run = OmegaConf.merge(cfg, {"model": {"name": model}, "noise": noise})
-            domain = build_domain(cfg.env.name, OmegaConf.to_container(cfg.env.physics), noise)
+            domain = domain_of(cfg, noise)
             states, goals = [], []
             t0 = time.perf_counter()
             for seed in range(seeds):
@@ -71,10 +71,10 @@ def thresholds(seeds: int) -> tuple[int, int]:
 
 
 def calibrate(cfg, seeds: int = 20) -> dict:
-    from bench.domains import build_domain
+    from bench.domains import domain_of
     from bench.rundirs import git_commit
 
-    domain = build_domain(cfg.env.name, OmegaConf.to_container(cfg.env.physics), 0.0)
+    domain = domain_of(cfg, 0.0)
     runs = trajectories(cfg, seeds)
     noise_levels = sorted({noise for _, noise in runs})
     counts = {f"{model} noise={noise:g} kappa={kappa:g}":

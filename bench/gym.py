@@ -37,7 +37,7 @@ ENV_IDS = {name: f"rce_bench/{name.capitalize()}-v0" for name in DOMAINS.names()
 def env_config(name: str) -> dict:
     """The physics params and horizon T of conf/env/<name>.yaml (the benchmark's settings)."""
     cfg = _env_yaml(name)
-    return {"physics": OmegaConf.to_container(cfg.physics), "T": int(cfg.T)}
+    return {"physics": OmegaConf.to_container(cfg.physics, resolve=True), "T": int(cfg.T)}
 
 
 def _env_yaml(name: str):

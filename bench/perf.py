@@ -154,13 +154,12 @@ def _random_data(domain, n: int, device):
 
 def _domain_and_model(env: str, model: str, device, profile: str = "paper"):
     import torch
-    from omegaconf import OmegaConf
 
-    from bench.domains import build_domain
+    from bench.domains import domain_of
     from bench.models import build_model
 
     cfg = _cfg([f"model={model}", f"env={env}", f"profile={profile}"])
-    domain = build_domain(env, OmegaConf.to_container(cfg.env.physics), 0.0)
+    domain = domain_of(cfg, 0.0)
     torch.manual_seed(0)
     return cfg, domain, build_model(cfg, domain, device)
 
@@ -302,13 +301,12 @@ def bench_plan(env: str, model_name: str, profile: str, episodes: int, device) -
 
 
 def bench_data(env: str, n: int) -> dict:
-    from omegaconf import OmegaConf
 
     from bench.data import generate
-    from bench.domains import build_domain
+    from bench.domains import domain_of
 
     cfg = _cfg([f"env={env}"])
-    domain = build_domain(env, OmegaConf.to_container(cfg.env.physics), 1.0)
+    domain = domain_of(cfg, 1.0)
     frames = []
     render = domain.render
     domain.render = lambda s, **kw: (frames.append(len(s)), render(s, **kw))[1]

@@ -79,17 +79,15 @@ def _run(run: Path) -> None:
 
 
 def _data(results_dir: Path, seed: int, noise: float) -> None:
-    from omegaconf import OmegaConf
-
     from bench import rundirs
     from bench.config import compose
     from bench.data import load_or_generate
-    from bench.domains import build_domain
+    from bench.domains import domain_of
     from bench.eigenmap import eigenmap
     from bench.evaluate import linear_r2
 
     cfg = compose(["env=planar", f"noise={noise}"])
-    domain = build_domain("planar", OmegaConf.to_container(cfg.env.physics), noise)
+    domain = domain_of(cfg)
     data = load_or_generate(domain, int(cfg.env.n_train), seed, "train", rundirs.cache_dir(results_dir))
     s, s_next = data.s.numpy(), data.s_next.numpy()
     rejected = np.abs(s_next - s).sum(1) == 0

@@ -21,7 +21,7 @@ import torch
 
 from bench import rundirs
 from bench.config import UsageError, compose, derived_sizes
-from bench.domains import build_domain
+from bench.domains import domain_of
 from bench.domains.base import Domain
 from bench.models import MODELS, build_model
 from bench.recording import (LATENT_MAP_FILE, RECORDING_FILE, ArtifactsFailed, record_run,
@@ -50,7 +50,6 @@ class LoadedRun:
 def load_run(path: Path, device: str | torch.device = "cpu") -> LoadedRun:
     """Rebuild a run from config.yaml and checkpoint.pt; UsageError when it is not a run dir
     or its checkpoint is missing or unreadable."""
-    from omegaconf import OmegaConf
     from omegaconf.errors import OmegaConfBaseException
 
     path = Path(path).resolve()
@@ -60,7 +59,7 @@ def load_run(path: Path, device: str | torch.device = "cpu") -> LoadedRun:
     try:
         cfg = rundirs.load_config(path)
         entry = MODELS.get(cfg.model.name)
-        domain = build_domain(cfg.env.name, OmegaConf.to_container(cfg.env.physics), cfg.noise)
+        domain = domain_of(cfg)
         model = build_model(cfg, domain, torch.device(device))
     except (OmegaConfBaseException, ValueError, KeyError, OSError) as err:
         raise UsageError(f"cannot rebuild the run in {str(path)!r} from its config.yaml: "

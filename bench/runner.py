@@ -19,12 +19,11 @@ from typing import Any
 
 import numpy as np
 import torch
-from omegaconf import OmegaConf
 from tqdm.auto import tqdm
 
 from bench.config import derived_sizes, validate
 from bench.data import load_or_generate
-from bench.domains import build_domain
+from bench.domains import build_domain, domain_of
 from bench.eigenmap import eigenmap, fit_encoder_to
 from bench.episodes import plan_episode
 from bench.hardware import HardwareError, resolve_device, resolve_precision
@@ -240,7 +239,7 @@ def _begin(cfg) -> _Run | dict:
     torch.set_num_threads(cfg.threads or os.cpu_count() or 1)
     torch.manual_seed(cfg.seed)
     sizes = derived_sizes(cfg)
-    domain = build_domain(cfg.env.name, OmegaConf.to_container(cfg.env.physics), cfg.noise)
+    domain = domain_of(cfg)
     metrics: dict = {"model": cfg.model.name, "env": cfg.env.name, "noise": float(cfg.noise),
                      "seed": int(cfg.seed), "profile": cfg.profile.name, "status": "ok",
                      "reason": None, "rules": domain.rules(), **{k: None for k in METRIC_KEYS},

@@ -49,14 +49,13 @@ def test_sampled_losses_are_reproducible_and_equal_the_mean_ones_without_varianc
     import torch
 
     from bench.data import load_or_generate
-    from bench.domains import build_domain
+    from bench.domains import domain_of
     from bench.evaluate import prediction_losses
     from bench.models import build_model
     from bench.cli import compose
-    from omegaconf import OmegaConf
 
     cfg = compose(["model=e2c", *SMOKE])
-    domain = build_domain("pendulum", OmegaConf.to_container(cfg.env.physics), 0.0)
+    domain = domain_of(cfg, 0.0)
     torch.manual_seed(0)
     model = build_model(cfg, domain, torch.device("cpu")).eval()
     data = load_or_generate(domain, 64, 0, "test", tmp_path)

@@ -150,3 +150,19 @@ def test_dm_env_observes_the_spec_and_steps_like_the_domain(name):
         ts = env.step(u[0])
         np.testing.assert_allclose(ts.observation[state_key], d.true_step(s, u)[0], atol=1e-8)
         assert np.isfinite(ts.reward) and ts.reward <= 0
+
+
+@pytest.mark.parametrize("name", ["pendulum", "cartpole", "arm"])
+def test_the_dm_env_episode_is_the_configs_horizon_T(name):
+    """episode_steps interpolates env.T (one value): env.T=N makes the dm_env's episodes N steps."""
+    from bench.config import compose
+    from bench.domains import domain_of as configured
+
+    d = configured(compose([f"env={name}", "env.T=7"]))
+    assert d.params["episode_steps"] == 7
+    env = d.make_env(seed=0)
+    ts, steps = env.reset(), 0
+    while not ts.last():
+        ts = env.step(np.zeros(d.action_dim))
+        steps += 1
+    assert steps == 7

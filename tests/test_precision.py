@@ -9,7 +9,7 @@ from torch.utils._python_dispatch import TorchDispatchMode
 import bench.hardware as hardware
 from bench.cli import compose, main
 from bench.data import generate
-from bench.domains import build_domain
+from bench.domains import domain_of
 from bench.hardware import HardwareError, resolve_precision
 from bench.models import build_model
 from bench.train import make_optimizer, mixed_precision, train_step
@@ -32,7 +32,7 @@ class OpDtypes(TorchDispatchMode):
 
 def one_step(env, model_name, precision):
     cfg = compose([f"model={model_name}", f"env={env}", "profile=smoke"])
-    domain = build_domain(env, dict(cfg.env.physics), 0.0)
+    domain = domain_of(cfg, 0.0)
     torch.manual_seed(0)
     model = build_model(cfg, domain, torch.device("cpu"))
     data = generate(domain, 16, 0)

@@ -14,7 +14,7 @@ from PIL import Image
 from bench.cli import UsageError, compose
 from bench.config import derived_sizes
 from bench.data import load_or_generate
-from bench.domains import build_domain
+from bench.domains import domain_of
 from bench.episodes import run_episodes
 from bench.figures import CELL_INCHES, DPI, FIGURE3_MODELS, figure3
 from bench.models import build_model
@@ -23,7 +23,6 @@ from bench.recording import (IMAGE_STRIP, LATENT_MAP_FILE, PNG_DPI, PNG_INCHES, 
                              Projection, map_colors, map_states, record_run, rerun_command,
                              rerun_env)
 from bench.replay import cmd_record, cmd_view
-from omegaconf import OmegaConf
 
 SMOKE = ["model=rce", "env=planar", "profile=smoke"]
 HISTORY = [{"epoch": 0, "loss": 3.0, "bce_next": 2.0, "nll_z": 1.0, "seconds": 0.1},
@@ -62,7 +61,7 @@ def smoke(tmp_path_factory):
     """A tiny untrained RCE model, its test set and one planning episode, all in-process."""
     root = tmp_path_factory.mktemp("inproc")
     cfg = compose([*SMOKE, f"results_dir={root}"])
-    domain = build_domain("planar", OmegaConf.to_container(cfg.env.physics), 0.0)
+    domain = domain_of(cfg, 0.0)
     torch.manual_seed(0)
     model = build_model(cfg, domain, torch.device("cpu")).eval()
     test_set = load_or_generate(domain, 16, 0, "test", None)

@@ -151,6 +151,15 @@ def build_domain(name: str, params: dict, noise: float) -> Domain:
     return DOMAINS.get(name)(params, noise)
 
 
+def domain_of(cfg, noise: float | None = None) -> Domain:
+    """The domain a run's config describes: env.name with env.physics resolved (a physics value
+    may interpolate another, as episode_steps does env.T), at the run's noise unless `noise`."""
+    from omegaconf import OmegaConf
+
+    params = OmegaConf.to_container(cfg.env.physics, resolve=True)
+    return build_domain(cfg.env.name, params, float(cfg.noise if noise is None else noise))
+
+
 SUCCESS_RULE = "reached-and-final"   # inside the region at some step <= T and at T (SPEC 4)
 
 

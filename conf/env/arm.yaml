@@ -38,5 +38,5 @@ physics:
   cost_q: [1.0, 1.0, 1.0, 0.01, 0.01, 0.01]   # planning loss Q = diag on (angles, velocities) about the goal configuration at rest
   cost_r: 0.1                       # R = 0.1 I on the torques [N m]
   view_half: 1.0                    # top view of [-1, 1]^2 m: the whole reachable disc (0.9 m + effector)
-  episode_steps: 100                # dm_env / gymnasium episode length = T
+  episode_steps: ${..T}               # dm_env / gymnasium episode length: T (one value; env.T=N changes both)
 model_params: {}

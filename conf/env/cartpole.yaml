@@ -32,5 +32,5 @@ physics:
   cost_r: 0.1              # R = 0.1 on ctrl
   pole_radius: 0.06        # drawn pole radius, m (massless render geom; the suite's 0.045 m pole is hidden)
   view_half: 2.0           # view x in [-2, 2] m, z in [-1, 3] m: the whole rail range (cart centre +-1.8 m, half width 0.2 m) and the pole for |x| <= 1
-  episode_steps: 100       # dm_env / gymnasium episode length = T
+  episode_steps: ${..T}      # dm_env / gymnasium episode length: T (one value; env.T=N changes both)
 model_params: {}

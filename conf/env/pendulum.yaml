@@ -25,6 +25,6 @@ physics:
   cost_q: [1.0, 0.1]       # planning loss Q = diag(1, 0.1) on (theta [rad], theta_dot [rad/s]), goal (0, 0)
   cost_r: 0.3              # R = 0.3 on the torque [N m]: at 0.1 the short-horizon oracle settled at the torque-vs-gravity equilibrium (theta ~ +-2.7) in 3/20 episodes, at 0.3 in 0/20
   pole_radius: 0.05        # drawn pole radius, m (the suite's pole is massless: looks only)
-  episode_steps: 100       # dm_env / gymnasium episode length = T
+  episode_steps: ${..T}      # dm_env / gymnasium episode length: T (one value; env.T=N changes both)
 model_params:
   rce: {middle_weight_start: 10.0, middle_weight_end: 1.0, middle_weight_epochs: 50}  # the paper: weight 10 on the two middle terms of Eq. 13 at first, "eventually" 1 (50 epochs: half the quick profile)
