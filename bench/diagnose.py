@@ -156,15 +156,6 @@ def _label(cfg) -> str:
             f"noise {float(cfg.noise):g} [{cfg.profile.name}, {cfg.precision}]")
 
 
-def _flat(tree, prefix: str = "") -> dict:
-    if not isinstance(tree, dict):
-        return {prefix: tree}
-    flat = {}
-    for key, value in tree.items():
-        flat.update(_flat(value, f"{prefix}{key}." if isinstance(value, dict) else f"{prefix}{key}"))
-    return flat
-
-
 def replan_summary(results: list[dict]) -> list[str]:
     """One line per group of replanned runs, the runs that differ only in their seed (their
     identity without the seed): episodes that succeed out of all (pooled), and the mean ± std
@@ -172,10 +163,12 @@ def replan_summary(results: list[dict]) -> list[str]:
     and, where groups share a label, by the settings in which the groups differ."""
     import json
 
+    from bench import rundirs
+
     groups: dict[str, list[dict]] = {}
     for r in results:
         groups.setdefault(json.dumps(r["identity"], sort_keys=True, default=str), []).append(r)
-    flats = {key: _flat(rs[0]["identity"]) for key, rs in groups.items()}
+    flats = {key: rundirs.flatten(rs[0]["identity"]) for key, rs in groups.items()}
     lines = []
     for key, rs in groups.items():
         label, flat = rs[0]["label"], flats[key]

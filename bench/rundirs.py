@@ -239,6 +239,25 @@ def identity(cfg, without: tuple[str, ...] = ()) -> dict:
     return OmegaConf.to_container(OmegaConf.masked_copy(cfg, keys), resolve=True)
 
 
+def flatten(tree, prefix: str = "") -> dict:
+    """A nested dict as one level of dotted keys: {"env": {"T": 50}} -> {"env.T": 50}."""
+    if not isinstance(tree, dict):
+        return {prefix: tree}
+    flat = {}
+    for key, value in tree.items():
+        flat.update(flatten(value, f"{prefix}{key}." if isinstance(value, dict) else f"{prefix}{key}"))
+    return flat
+
+
+def differences(stored: dict, asked: dict, most: int = 6) -> str:
+    """The settings in which two identities differ, "key stored -> asked" ("-": absent), the
+    first `most` of them in key order."""
+    a, b = flatten(stored), flatten(asked)
+    keys = sorted(k for k in set(a) | set(b) if a.get(k, "-") != b.get(k, "-"))
+    text = ", ".join(f"{k} {a.get(k, '-')!r} -> {b.get(k, '-')!r}" for k in keys[:most])
+    return text + (f" and {len(keys) - most} more" if len(keys) > most else "")
+
+
 def has_config(run: str | Path) -> bool:
     return (Path(run) / CONFIG).is_file()
 

@@ -32,10 +32,10 @@ from bench.io import check_writable
 from bench.models import MODELS, build_model
 from bench.parallel import train_parallel
 from bench.recording import ArtifactsFailed, record_run
-from bench.rundirs import (CheckpointError, cache_dir, checkpoint_path, existing_run_of,
-                           group_checkpoint, has_config, identity, load_checkpoint, load_config,
-                           read_metrics, run_dir, save_checkpoint, stage_dir, versions,
-                           write_config, write_metrics, write_train_log)
+from bench.rundirs import (CheckpointError, cache_dir, checkpoint_path, differences,
+                           existing_run_of, group_checkpoint, has_config, identity,
+                           load_checkpoint, load_config, read_metrics, run_dir, save_checkpoint,
+                           stage_dir, versions, write_config, write_metrics, write_train_log)
 from bench.stages import stage
 from bench.train import BlurCurriculum, TrainingDiverged, history_csv, train
 
@@ -228,12 +228,12 @@ def _begin(cfg) -> _Run | dict:
     metrics = read_metrics(existing) if not cfg.overwrite else None
     if metrics is not None:
         if metrics.get("status") == "ok":
-            if identity(load_config(existing)) != identity(cfg):
+            stored, asked = identity(load_config(existing)), identity(cfg)
+            if stored != asked:
                 raise ValueError(
-                    f"{existing} holds a finished run made with another config (profile "
-                    f"{metrics.get('profile')!r}, precision {metrics.get('precision', 'fp32')!r}; "
-                    f"this one {cfg.profile.name!r}, {cfg.precision!r}); pass overwrite=true to "
-                    f"replace it, or results_dir=PATH to keep both")
+                    f"{existing} holds a finished run made with another config (the run's -> "
+                    f"this one's: {differences(stored, asked)}); pass overwrite=true to replace "
+                    f"it, or results_dir=PATH to keep both")
             log.info("already done: %s (overwrite=true to redo)", existing)
             return metrics
     torch.set_num_threads(cfg.threads or os.cpu_count() or 1)

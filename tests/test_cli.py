@@ -45,6 +45,7 @@ def test_smoke_run_writes_a_complete_run_directory(tmp_path, model):
     other = rce_bench("run", f"model={model}", "env=planar", "noise=2", "seed=3", "profile=smoke",
                       "profile.epochs=1", f"results_dir={tmp_path}")
     assert other.returncode == 2 and "made with another config" in other.stderr
+    assert "profile.epochs 2 -> 1" in other.stderr   # names what differs, the stored value first
 
 
 @pytest.mark.parametrize("args, needle", [
@@ -62,6 +63,9 @@ def test_smoke_run_writes_a_complete_run_directory(tmp_path, model):
     (["env.physics.goal_radius=-1"], "planar goal_radius must be a finite float > 0"),
     (["env=pendulum", "env.physics.goal_angle=abc"], "pendulum goal_angle must be a finite float > 0"),
     (["env.physics.collision=overlap"], "planar collision must be one of centre_box, disc"),
+    (["env=pendulum", "env.physics.action_repeat=0"], "pendulum action_repeat must be an integer >= 1"),
+    (["env=cartpole", "env.physics.action_repeat=2.5"], "cartpole action_repeat must be an integer >= 1"),
+    (["env=arm", "env.T=0"], "env.T"),
     (["+env.physics.obstacle_colision_radius=0"],
      "unknown planar params ['obstacle_colision_radius']; valid: action_limit,"),
     (["noise=abc"], "could not be converted to Float"),
