@@ -16,11 +16,12 @@
 For each finished learned run (its checkpoint, re-planned as `rce-bench record` re-plans it):
 
 1. the latent map: R^2 of the affine read-out latent -> each regression feature of the true state
-   (pendulum: cos, sin of the angle and the velocity: how the angle's circle is embedded);
+   (pendulum: cos, sin of the angle and the velocity: how the angle's circle is embedded), and
+   of a k-nearest-neighbour read-out (a feature the map keeps, but bent, scores low affinely);
 2. open-loop prediction: from N held-out start states, K true noise-free steps under random
    actions; the model rolls its latent dynamics from the first observation's encoding with the
-   same actions, and the affine read-out of (1) turns its latents into features. Per step k the
-   feature error (RMS over starts, relative to the features' spread: 1 = no better than their
+   same actions, and each read-out of (1), affine then knn, turns its latents into features. Per
+   step k the feature error (RMS over starts, relative to the features' spread: 1 = no better than their
    mean), next to the read-out of the true observations' own encodings (the floor of (1));
 3. the planning episode: the plan's actions rolled in the model from the start ("believed") against
    the true trajectory they produced; each read out as features and compared with the goal's.
@@ -41,6 +42,35 @@ def feature_error(f_hat: np.ndarray, f: np.ndarray, spread: np.ndarray) -> float
     """RMS over the samples and features of (f_hat - f) / spread: 0 exact, 1 about as far as the
     features' own spread."""
     return float(np.sqrt(((((np.asarray(f_hat) - f) / spread) ** 2).mean(0)).mean()))
+
+
+class KnnReadout:
+    """The k-nearest-neighbour read-out latent -> true-state features, fitted on latents z
+    [N, n_z] with their features [N, n_f] (the latent coordinates scaled by z's std): a latent's
+    features are the mean of its k nearest fitted samples'. It reads out a feature the map keeps
+    however it is embedded, where the affine read-out counts a feature bent into a curve as lost."""
+
+    def __init__(self, z: np.ndarray, features: np.ndarray, k: int = 10):
+        z = np.asarray(z, dtype=np.float64)
+        self.mean, self.std = z.mean(0), z.std(0).clip(1e-12)
+        self.z, self.f, self.k = (z - self.mean) / self.std, np.asarray(features, np.float64), k
+
+    def _near(self, z: np.ndarray, leave_out: bool) -> np.ndarray:
+        d2 = ((z[:, None, :] - self.z[None, :, :]) ** 2).sum(-1)     # [M, N]
+        if leave_out:
+            np.fill_diagonal(d2, np.inf)
+        return np.argpartition(d2, self.k, axis=1)[:, :self.k]
+
+    def __call__(self, z: np.ndarray) -> np.ndarray:
+        """Features [M, n_f] read out of latents z [M, n_z]."""
+        z = (np.asarray(z, dtype=np.float64) - self.mean) / self.std
+        return self.f[self._near(z, leave_out=False)].mean(1)
+
+    def r2(self) -> np.ndarray:
+        """R^2 per feature [n_f] on the fitted samples, each left out of its own neighbours."""
+        f_hat = self.f[self._near(self.z, leave_out=True)].mean(1)
+        ss_tot = ((self.f - self.f.mean(0)) ** 2).sum(0).clip(1e-12)
+        return 1.0 - ((self.f - f_hat) ** 2).sum(0) / ss_tot
 
 
 @torch.no_grad()
@@ -91,6 +121,10 @@ def diagnose(run_dir: Path, steps: int = 10, n_starts: int = 200, out=sys.stdout
     spread = features.std(0).clip(1e-12)
     print(f"{run_dir}", file=out)
     print(f"  latent_r2 per feature: {np.round(r2, 3).tolist()} (mean {r2.mean():.3f})", file=out)
+    knn = KnnReadout(z, features)
+    near = knn.r2()
+    print(f"  knn read-out R^2 per feature (k 10, leave-one-out): {np.round(near, 3).tolist()}",
+          file=out)
 
     rng = np.random.default_rng(int(run.cfg.seed) + 7)
     pick = rng.choice(len(test), size=min(n_starts, len(test)), replace=False)
@@ -102,6 +136,11 @@ def diagnose(run_dir: Path, steps: int = 10, n_starts: int = 200, out=sys.stdout
           file=out)
     print(f"    model rollout: {np.round(pred_err, 3).tolist()}", file=out)
     print(f"    encoder alone: {np.round(floor, 3).tolist()}", file=out)
+    knn_err = [feature_error(knn(predicted[k]), true_f[k], spread) for k in range(steps + 1)]
+    knn_floor = [feature_error(knn(encoded[k]), true_f[k], spread) for k in range(steps + 1)]
+    print("  the same, read out by the knn read-out:", file=out)
+    print(f"    model rollout: {np.round(knn_err, 3).tolist()}", file=out)
+    print(f"    encoder alone: {np.round(knn_floor, 3).tolist()}", file=out)
 
     episode, _ = replan(run, planning_generator(run))
     believed = rollout_latents(model, encode_states(model, domain, episode.states[0]),
@@ -112,7 +151,8 @@ def diagnose(run_dir: Path, steps: int = 10, n_starts: int = 200, out=sys.stdout
     print(f"  planning episode: plan loss {float(np.mean(episode.plan_loss)):.2f}, success "
           f"{float(np.mean(episode.success)):.2f}; distance to the goal (RMS / feature std) at T: "
           f"believed {believed_distance:.3f}, true {true_distance:.3f}", file=out)
-    return {"latent_r2": r2.tolist(), "open_loop": pred_err, "encoder_floor": floor,
+    return {"latent_r2": r2.tolist(), "knn_r2": near.tolist(), "knn_open_loop": knn_err,
+            "knn_encoder_floor": knn_floor, "open_loop": pred_err, "encoder_floor": floor,
             "believed_goal_distance": believed_distance, "true_goal_distance": true_distance}
 
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from bench.cli import main
-from bench.diagnose import diagnose, feature_error
+from bench.diagnose import KnnReadout, diagnose, feature_error
 from bench.evaluate import AffineReadout
 
 SMOKE = ["env=pendulum", "profile=smoke", "progress=false", "threads=1", "record=false"]
@@ -24,6 +24,22 @@ def test_an_affine_map_is_read_out_exactly():
     assert feature_error(readout(z).numpy(), f + noise, f.std(0)) == pytest.approx(1.0, rel=0.1)
 
 
+def test_the_knn_read_out_keeps_a_bent_feature_that_the_affine_one_loses():
+    rng = np.random.default_rng(0)
+    angle = rng.uniform(-np.pi, np.pi, 1000)
+    radius = rng.uniform(1.0, 2.0, 1000)               # the "velocity", embedded as the radius
+    z = np.stack([radius * np.cos(angle), radius * np.sin(angle)], 1)
+    f = np.stack([radius, rng.normal(size=1000)], 1)   # a bent feature, and one the map lacks
+    affine = AffineReadout(z, f).r2(z, f).numpy()
+    near = KnnReadout(z, f, k=10).r2()
+    assert affine[0] < 0.05 and near[0] > 0.9          # kept, but not affinely readable
+    assert near[1] < 0.05                              # noise stays unexplained (left out)
+    assert np.allclose(KnnReadout(z, z, k=10).r2(), 1.0, atol=0.01)
+    readout = KnnReadout(z, f, k=10)                   # applied to other latents: their features
+    probe = np.array([[1.5, 0.0], [0.0, -1.2]])
+    assert np.allclose(readout(probe)[:, 0], [1.5, 1.2], atol=0.1)
+
+
 def test_a_runs_diagnosis_agrees_with_its_metrics(tmp_path):
     assert main(["run", "model=rce", *SMOKE, f"results_dir={tmp_path}"]) == 0
     run = tmp_path / "runs" / "smoke" / "pendulum" / "rce" / "noise=0" / "seed=0"
@@ -34,6 +50,9 @@ def test_a_runs_diagnosis_agrees_with_its_metrics(tmp_path):
     metrics = rundirs.read_metrics(run)
     assert np.mean(d["latent_r2"]) == pytest.approx(metrics["latent_r2"], abs=1e-6)
     assert len(d["open_loop"]) == len(d["encoder_floor"]) == 4
+    assert len(d["knn_r2"]) == len(d["latent_r2"]) and "knn read-out R^2" in out.getvalue()
+    assert len(d["knn_open_loop"]) == len(d["knn_encoder_floor"]) == 4
+    assert d["knn_open_loop"][0] == d["knn_encoder_floor"][0]
     assert d["open_loop"][0] == d["encoder_floor"][0]       # step 0: the same encodings
     assert "planning episode: plan loss" in out.getvalue()
     assert f"plan loss {metrics['plan_loss']:.2f}" in out.getvalue()   # re-planned as the run
