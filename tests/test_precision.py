@@ -119,7 +119,7 @@ def test_the_precision_is_recorded_and_part_of_the_runs_identity(tmp_path, monke
     assert main([*common, "precision=bf16"]) == 0                 # the same run: reused
     assert "already done" in capsys.readouterr().err
     assert main([*common, "precision=fp32"]) == 2                 # never reused as fp32
-    assert "precision 'bf16'; this one 'smoke', 'fp32'" in capsys.readouterr().err
+    assert "precision 'bf16' -> 'fp32'" in capsys.readouterr().err   # what differs, stored first
 
 
 def test_parallel_seeds_train_in_the_precision_auto_resolved(tmp_path, monkeypatch, capsys):
