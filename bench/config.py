@@ -322,6 +322,26 @@ def check_added_keys(overrides: list[str]) -> None:
             raise UsageError(problem)
 
 
+def check_shadowed_params(cfg, overrides: list[str]) -> None:
+    """A model parameter the env sets for that model (env.model_params.<model>, which wins over
+    model.params: pendulum's RCE schedule) cannot be changed through model.params: the run would
+    ignore the value. Say which key to override instead."""
+    models = [v for item in overrides if override_key(item) == "model"
+              for v in item.partition("=")[2].split(",")] or [cfg.model.name]
+    for item in overrides:
+        key = override_key(item)
+        if not key.startswith("model.params.") or "=" not in item:
+            continue
+        name = key[len("model.params."):]
+        for model in models:
+            env_params = cfg.env.model_params.get(model) or {}
+            if name in env_params:
+                raise UsageError(
+                    f"{key} is set for {model} on {cfg.env.name} by env.model_params.{model}."
+                    f"{name} ({env_params[name]}), which wins over model.params; override "
+                    f"env.model_params.{model}.{name}=VALUE instead")
+
+
 def compose(overrides: list[str], hydra_node: bool = False):
     """The run's config: conf/config.yaml + overrides, validated against the typed schema
     (with `hydra_node`, also the hydra node: sweeper params, launcher)."""
@@ -336,10 +356,12 @@ def compose(overrides: list[str], hydra_node: bool = False):
     register_configs()
     try:
         with initialize_config_dir(config_dir=str(CONF_DIR), version_base=None):
-            return hydra_compose(config_name="config", overrides=overrides,
-                                 return_hydra_config=hydra_node)
+            cfg = hydra_compose(config_name="config", overrides=overrides,
+                                return_hydra_config=hydra_node)
     except (HydraException, OmegaConfBaseException) as err:
         raise UsageError(one_paragraph(err)) from None
+    check_shadowed_params(cfg, overrides)
+    return cfg
 
 
 def one_paragraph(err: BaseException) -> str:

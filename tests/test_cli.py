@@ -66,6 +66,10 @@ def test_smoke_run_writes_a_complete_run_directory(tmp_path, model):
     (["env=pendulum", "env.physics.action_repeat=0"], "pendulum action_repeat must be an integer >= 1"),
     (["env=cartpole", "env.physics.action_repeat=2.5"], "cartpole action_repeat must be an integer >= 1"),
     (["env=arm", "env.T=0"], "env.T"),
+    (["env=pendulum", "model.params.middle_weight_start=1"],
+     "model.params.middle_weight_start is set for rce on pendulum by env.model_params.rce."
+     "middle_weight_start (10.0), which wins over model.params; override "
+     "env.model_params.rce.middle_weight_start=VALUE instead"),
     (["+env.physics.obstacle_colision_radius=0"],
      "unknown planar params ['obstacle_colision_radius']; valid: action_limit,"),
     (["noise=abc"], "could not be converted to Float"),
