@@ -18,6 +18,8 @@ For each finished learned run (its checkpoint, re-planned as `rce-bench record` 
 1. the latent map: R^2 of the affine read-out latent -> each regression feature of the true state
    (pendulum: cos, sin of the angle and the velocity: how the angle's circle is embedded), and
    of a k-nearest-neighbour read-out (a feature the map keeps, but bent, scores low affinely);
+   per latent coordinate its spread, the encoder's sigma and the one-step prediction error
+   relative to it;
 2. open-loop prediction: from N held-out start states, K true noise-free steps under random
    actions; the model rolls its latent dynamics from the first observation's encoding with the
    same actions, and each read-out of (1), affine then knn, turns its latents into features. Per
@@ -74,6 +76,25 @@ class KnnReadout:
 
 
 @torch.no_grad()
+def latent_scales(model, data, device, batch_size: int = 512) -> dict[str, np.ndarray]:
+    """Per latent coordinate [n_z], over a split: the spread (std) of the encoder's means of x_t;
+    the encoder's mean sigma relative to it; and the RMS of the one-step prediction from x_t's
+    mean (the model's step under u_t) against x_{t+1}'s mean, relative to it. A sigma that is a
+    large fraction of the spread leaves the transition's fit loose there."""
+    mu, sigma, err = [], [], []
+    for lo in range(0, len(data), batch_size):
+        b = data.batch(torch.arange(lo, min(len(data), lo + batch_size)), device)
+        m, logvar = model.encode(b["x"])
+        m_next, _ = model.encode(b["x_next"])
+        mu.append(m.double().cpu())
+        sigma.append(logvar.double().mul(0.5).exp().cpu())
+        err.append((model.step(m, b["u"]) - m_next).double().pow(2).cpu())
+    spread = torch.cat(mu).std(0).clamp_min(1e-12)
+    return {"std": spread.numpy(), "sigma_over_std": (torch.cat(sigma).mean(0) / spread).numpy(),
+            "step_rms_over_std": (torch.cat(err).mean(0).sqrt() / spread).numpy()}
+
+
+@torch.no_grad()
 def rollout_latents(model, z0: np.ndarray, actions: np.ndarray) -> np.ndarray:
     """The model's latent means [K+1, N, n_z] from z0 [N, n_z] under actions [K, N, du]."""
     z = torch.as_tensor(z0, dtype=torch.float32)
@@ -121,6 +142,10 @@ def diagnose(run_dir: Path, steps: int = 10, n_starts: int = 200, out=sys.stdout
     spread = features.std(0).clip(1e-12)
     print(f"{run_dir}", file=out)
     print(f"  latent_r2 per feature: {np.round(r2, 3).tolist()} (mean {r2.mean():.3f})", file=out)
+    scales = latent_scales(model, test, run.device)
+    print(f"  latent coordinates: std {np.round(scales['std'], 3).tolist()}, encoder sigma / std "
+          f"{np.round(scales['sigma_over_std'], 3).tolist()}, one-step prediction RMS / std "
+          f"{np.round(scales['step_rms_over_std'], 3).tolist()}", file=out)
     knn = KnnReadout(z, features)
     near = knn.r2()
     print(f"  knn read-out R^2 per feature (k 10, leave-one-out): {np.round(near, 3).tolist()}",
@@ -151,7 +176,7 @@ def diagnose(run_dir: Path, steps: int = 10, n_starts: int = 200, out=sys.stdout
     print(f"  planning episode: plan loss {float(np.mean(episode.plan_loss)):.2f}, success "
           f"{float(np.mean(episode.success)):.2f}; distance to the goal (RMS / feature std) at T: "
           f"believed {believed_distance:.3f}, true {true_distance:.3f}", file=out)
-    return {"latent_r2": r2.tolist(), "knn_r2": near.tolist(), "knn_open_loop": knn_err,
+    return {"latent_r2": r2.tolist(), "knn_r2": near.tolist(), **{k: v.tolist() for k, v in scales.items()}, "knn_open_loop": knn_err,
             "knn_encoder_floor": knn_floor, "open_loop": pred_err, "encoder_floor": floor,
             "believed_goal_distance": believed_distance, "true_goal_distance": true_distance}
 

@@ -53,6 +53,8 @@ def test_a_runs_diagnosis_agrees_with_its_metrics(tmp_path):
     assert len(d["knn_r2"]) == len(d["latent_r2"]) and "knn read-out R^2" in out.getvalue()
     assert len(d["knn_open_loop"]) == len(d["knn_encoder_floor"]) == 4
     assert d["knn_open_loop"][0] == d["knn_encoder_floor"][0]
+    assert len(d["std"]) == len(d["sigma_over_std"]) == len(d["step_rms_over_std"]) == 3
+    assert min(d["std"]) > 0 and min(d["sigma_over_std"]) > 0 and min(d["step_rms_over_std"]) > 0
     assert d["open_loop"][0] == d["encoder_floor"][0]       # step 0: the same encodings
     assert "planning episode: plan loss" in out.getvalue()
     assert f"plan loss {metrics['plan_loss']:.2f}" in out.getvalue()   # re-planned as the run
