@@ -23,8 +23,8 @@ For each finished learned run (its checkpoint, re-planned as `rce-bench record` 
 2. open-loop prediction: from N held-out start states, K true noise-free steps under random
    actions; the model rolls its latent dynamics from the first observation's encoding with the
    same actions, and each read-out of (1), affine then knn, turns its latents into features. Per
-   step k the feature error (RMS over starts, relative to the features' spread: 1 = no better than their
-   mean), next to the read-out of the true observations' own encodings (the floor of (1));
+   step k the feature error (RMS over starts, relative to the features' spread: 1 = no better
+   than their mean), next to the read-out of the true observations' own encodings (the floor of (1));
 3. the planning episode: the plan's actions rolled in the model from the start ("believed") against
    the true trajectory they produced; each read out as features and compared with the goal's.
    Believed near the goal and true far: the model is wrong. Believed far: the planner did not find
@@ -176,8 +176,10 @@ def diagnose(run_dir: Path, steps: int = 10, n_starts: int = 200, out=sys.stdout
     print(f"  planning episode: plan loss {float(np.mean(episode.plan_loss)):.2f}, success "
           f"{float(np.mean(episode.success)):.2f}; distance to the goal (RMS / feature std) at T: "
           f"believed {believed_distance:.3f}, true {true_distance:.3f}", file=out)
-    return {"latent_r2": r2.tolist(), "knn_r2": near.tolist(), **{k: v.tolist() for k, v in scales.items()}, "knn_open_loop": knn_err,
-            "knn_encoder_floor": knn_floor, "open_loop": pred_err, "encoder_floor": floor,
+    return {"latent_r2": r2.tolist(), "knn_r2": near.tolist(),
+            **{k: v.tolist() for k, v in scales.items()},
+            "knn_open_loop": knn_err, "knn_encoder_floor": knn_floor,
+            "open_loop": pred_err, "encoder_floor": floor,
             "believed_goal_distance": believed_distance, "true_goal_distance": true_distance}
 
 

@@ -301,7 +301,6 @@ def bench_plan(env: str, model_name: str, profile: str, episodes: int, device) -
 
 
 def bench_data(env: str, n: int) -> dict:
-
     from bench.data import generate
     from bench.domains import domain_of
 

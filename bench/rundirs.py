@@ -245,7 +245,8 @@ def flatten(tree, prefix: str = "") -> dict:
         return {prefix: tree}
     flat = {}
     for key, value in tree.items():
-        flat.update(flatten(value, f"{prefix}{key}." if isinstance(value, dict) else f"{prefix}{key}"))
+        dotted = f"{prefix}{key}." if isinstance(value, dict) else f"{prefix}{key}"
+        flat.update(flatten(value, dotted))
     return flat
 
 

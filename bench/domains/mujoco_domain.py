@@ -223,7 +223,8 @@ class MujocoDomain(Domain):
                           ("episode_steps", "control steps per dm_env episode")):
             value = self.params[key]
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-                raise ValueError(f"{self.name} {key} must be an integer >= 1 ({what}), got {value!r}")
+                raise ValueError(f"{self.name} {key} must be an integer >= 1 ({what}), "
+                                 f"got {value!r}")
         self.xml = self.mjcf(self.params)
         self.system = MujocoSystem(self.xml, int(self.params["action_repeat"]), self.image_size)
         self.action_limit = np.broadcast_to(
