@@ -28,7 +28,10 @@ For each finished learned run (its checkpoint, re-planned as `rce-bench record` 
 3. the planning episode: the plan's actions rolled in the model from the start ("believed") against
    the true trajectory they produced; each read out as features and compared with the goal's.
    Believed near the goal and true far: the model is wrong. Believed far: the planner did not find
-   a plan in the model either.
+   a plan in the model either;
+4. the planner's latent cost of the episode's true trajectory and of the oracle's from the same
+   start (both encoded), over the episode and over one look-ahead: does the latent cost itself
+   prefer the oracle's swing-up to the model's failure?
 """
 from __future__ import annotations
 
@@ -176,11 +179,66 @@ def diagnose(run_dir: Path, steps: int = 10, n_starts: int = 200, out=sys.stdout
     print(f"  planning episode: plan loss {float(np.mean(episode.plan_loss)):.2f}, success "
           f"{float(np.mean(episode.success)):.2f}; distance to the goal (RMS / feature std) at T: "
           f"believed {believed_distance:.3f}, true {true_distance:.3f}", file=out)
-    return {"latent_r2": r2.tolist(), "knn_r2": near.tolist(),
+    costs = latent_costs(run, episode)
+    print(f"  the planner's latent cost of true trajectories from the same start (encoded): this "
+          f"model's episode {costs['learned']:.4g}, the oracle's {costs['oracle']:.4g} (its plan "
+          f"loss {costs['oracle_plan_loss']:.4g}, success {costs['oracle_success']:.2f}); over "
+          f"the first H = {costs['H']} steps: {costs['learned_H']:.4g} and {costs['oracle_H']:.4g};"
+          f" the oracle's is cheaper for every look-ahead from "
+          f"{costs['favours_oracle_from'] if costs['favours_oracle_from'] else 'none'} steps",
+          file=out)
+    return {**{f"latent_cost_{k}": v for k, v in costs.items()},
+            "latent_r2": r2.tolist(), "knn_r2": near.tolist(),
             **{k: v.tolist() for k, v in scales.items()},
             "knn_open_loop": knn_err, "knn_encoder_floor": knn_floor,
             "open_loop": pred_err, "encoder_floor": floor,
             "believed_goal_distance": believed_distance, "true_goal_distance": true_distance}
+
+
+@torch.no_grad()
+def latent_costs(run, episode) -> dict:
+    """The learned planner's own latent cost (LatentMPCPolicy.latent_cost, from the episode's
+    start and goal encodings) of two true trajectories from the same start, each encoded frame
+    by frame: the model's planning episode and the oracle's (true dynamics and cost). Over the
+    whole episode, over its first H steps (one look-ahead), and `favours_oracle_from`: the
+    shortest look-ahead k from which on every first-k-steps cost of the oracle's trajectory is
+    below the model's episode's (None: never). A look-ahead shorter than that cannot prefer
+    the oracle's way even in a perfect model: the latent cost itself is short-sighted there."""
+    from bench.config import derived_sizes
+    from bench.episodes import plan_episode
+    from bench.models import MODELS
+    from bench.recording import encode_observations, true_trajectory_obs
+
+    cfg, domain, model = run.cfg, run.domain, run.model
+    H = derived_sizes(cfg).mpc_horizon
+    oracle, _ = plan_episode(cfg, domain, MODELS.get("oracle"), None,
+                             torch.Generator().manual_seed(int(cfg.seed)), run.device)
+    two = domain.n_frames == 2
+    zg = torch.as_tensor(encode_observations(model, domain.observe(
+        episode.goal if two else None, episode.goal)))
+    policy = MODELS.get(cfg.model.name).make_policy(domain, model, cfg.plan, H, 1,
+                                                     torch.Generator(), run.device)
+
+    def encoded(ep) -> torch.Tensor:                                      # [T+1, B, n_z]
+        return torch.as_tensor(np.stack([encode_observations(model, o)
+                                         for o in true_trajectory_obs(domain, ep.states)]))
+
+    z_model, z_oracle = encoded(episode), encoded(oracle)
+    cost = policy.latent_cost(z_model[0].float(), zg.float()).to(torch.float64, torch.device("cpu"))
+    T = len(episode.actions)
+
+    def prefix(z, actions, k: int) -> float:
+        return float(cost.trajectory_cost(z[:k + 1], torch.as_tensor(actions[:k])).mean())
+
+    mine = np.array([prefix(z_model, episode.actions, k) for k in range(1, T + 1)])
+    theirs = np.array([prefix(z_oracle, oracle.actions, k) for k in range(1, T + 1)])
+    worse = np.flatnonzero(theirs >= mine)               # look-aheads where the oracle's is no cheaper
+    favours = None if len(worse) and worse[-1] == T - 1 else (int(worse[-1]) + 2 if len(worse) else 1)
+    return {"learned": float(mine[-1]), "oracle": float(theirs[-1]), "H": H,
+            "learned_H": float(mine[min(H, T) - 1]), "oracle_H": float(theirs[min(H, T) - 1]),
+            "favours_oracle_from": favours,
+            "oracle_plan_loss": float(np.mean(oracle.plan_loss)),
+            "oracle_success": float(np.mean(oracle.success))}
 
 
 REPLAN_KEYS = ("env.mpc_horizon", "profile.mpc_horizon", "profile.ilqr_iters", "plan.")

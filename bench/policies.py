@@ -87,15 +87,19 @@ class LatentMPCPolicy(_MPCPolicy):
     def _encode(self, obs: np.ndarray) -> torch.Tensor:
         return self.model.encode(self._t(obs))[0]
 
-    def reset(self, obs, s, goal_obs, goal) -> None:
-        z0, zg = self._encode(obs), self._encode(goal_obs)               # [B, n_z]
+    def latent_cost(self, z0: torch.Tensor, zg: torch.Tensor) -> QuadraticCost:
+        """The episodes' latent cost from their start and goal encodings z0, zg [B, n_z]."""
         n_z, n_u = z0.shape[1], self.u_low.shape[0]
         scale = ((z0 - zg) ** 2).sum(-1).clamp_min(1e-6)                  # [B]
         eye_z = torch.eye(n_z, dtype=self.dtype, device=self.device)
         Q = self.plan_cfg.latent_q * eye_z / scale[:, None, None]         # [B, n_z, n_z]
         u_max2 = float((torch.maximum(self.u_low.abs(), self.u_high.abs()) ** 2).sum())
         R = self.plan_cfg.latent_r / u_max2 * torch.eye(n_u, dtype=self.dtype, device=self.device)
-        self._start(z0, QuadraticCost(Q=Q, R=R, goal=zg, Q_final=self.plan_cfg.final_weight * Q))
+        return QuadraticCost(Q=Q, R=R, goal=zg, Q_final=self.plan_cfg.final_weight * Q)
+
+    def reset(self, obs, s, goal_obs, goal) -> None:
+        z0 = self._encode(obs)                                            # [B, n_z]
+        self._start(z0, self.latent_cost(z0, self._encode(goal_obs)))
 
     def act(self, obs, s) -> np.ndarray:
         return self._act(self._encode(obs))

@@ -55,6 +55,14 @@ def test_a_runs_diagnosis_agrees_with_its_metrics(tmp_path):
     assert d["knn_open_loop"][0] == d["knn_encoder_floor"][0]
     assert len(d["std"]) == len(d["sigma_over_std"]) == len(d["step_rms_over_std"]) == 3
     assert min(d["std"]) > 0 and min(d["sigma_over_std"]) > 0 and min(d["step_rms_over_std"]) > 0
+    from bench.config import derived_sizes
+
+    T = derived_sizes(rundirs.load_config(run)).T
+    assert d["latent_cost_H"] >= 1 and d["latent_cost_learned"] > 0 and d["latent_cost_oracle"] > 0
+    assert d["latent_cost_learned_H"] <= d["latent_cost_learned"]      # a prefix of the same sum
+    favours = d["latent_cost_favours_oracle_from"]
+    assert favours is None or 1 <= favours <= T
+    assert "the oracle's is cheaper for every look-ahead from" in out.getvalue()
     assert d["open_loop"][0] == d["encoder_floor"][0]       # step 0: the same encodings
     assert "planning episode: plan loss" in out.getvalue()
     assert f"plan loss {metrics['plan_loss']:.2f}" in out.getvalue()   # re-planned as the run
