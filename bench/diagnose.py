@@ -184,9 +184,9 @@ def diagnose(run_dir: Path, steps: int = 10, n_starts: int = 200, out=sys.stdout
           f"model's episode {costs['learned']:.4g}, the oracle's {costs['oracle']:.4g} (its plan "
           f"loss {costs['oracle_plan_loss']:.4g}, success {costs['oracle_success']:.2f}); over "
           f"the first H = {costs['H']} steps: {costs['learned_H']:.4g} and {costs['oracle_H']:.4g};"
-          f" the oracle's is cheaper for every look-ahead from "
-          f"{costs['favours_oracle_from'] if costs['favours_oracle_from'] else 'none'} steps",
-          file=out)
+          + (f" the oracle's is cheaper for every look-ahead from {costs['favours_oracle_from']} "
+             "steps" if costs['favours_oracle_from'] else " the oracle's is not cheaper even "
+             "over the whole episode"), file=out)
     return {**{f"latent_cost_{k}": v for k, v in costs.items()},
             "latent_r2": r2.tolist(), "knn_r2": near.tolist(),
             **{k: v.tolist() for k, v in scales.items()},

@@ -62,7 +62,7 @@ def test_a_runs_diagnosis_agrees_with_its_metrics(tmp_path):
     assert d["latent_cost_learned_H"] <= d["latent_cost_learned"]      # a prefix of the same sum
     favours = d["latent_cost_favours_oracle_from"]
     assert favours is None or 1 <= favours <= T
-    assert "the oracle's is cheaper for every look-ahead from" in out.getvalue()
+    assert ("the oracle's is cheaper for every look-ahead from" in out.getvalue()) == (favours is not None)
     assert d["open_loop"][0] == d["encoder_floor"][0]       # step 0: the same encodings
     assert "planning episode: plan loss" in out.getvalue()
     assert f"plan loss {metrics['plan_loss']:.2f}" in out.getvalue()   # re-planned as the run
