@@ -60,11 +60,16 @@ class KnnReadout:
         self.mean, self.std = z.mean(0), z.std(0).clip(1e-12)
         self.z, self.f, self.k = (z - self.mean) / self.std, np.asarray(features, np.float64), k
 
-    def _near(self, z: np.ndarray, leave_out: bool) -> np.ndarray:
-        d2 = ((z[:, None, :] - self.z[None, :, :]) ** 2).sum(-1)     # [M, N]
-        if leave_out:
-            np.fill_diagonal(d2, np.inf)
-        return np.argpartition(d2, self.k, axis=1)[:, :self.k]
+    def _near(self, z: np.ndarray, leave_out: bool, rows: int = 128) -> np.ndarray:
+        """Indices [M, k] of each latent's k nearest fitted samples (leave_out: z is the fitted
+        set, each sample not its own neighbour); `rows` latents at a time (memory M x N)."""
+        out = []
+        for lo in range(0, len(z), rows):
+            d2 = ((z[lo:lo + rows, None, :] - self.z[None, :, :]) ** 2).sum(-1)   # [rows, N]
+            if leave_out:
+                d2[np.arange(len(d2)), np.arange(lo, lo + len(d2))] = np.inf
+            out.append(np.argpartition(d2, self.k, axis=1)[:, :self.k])
+        return np.concatenate(out) if out else np.zeros((0, self.k), dtype=int)
 
     def __call__(self, z: np.ndarray) -> np.ndarray:
         """Features [M, n_f] read out of latents z [M, n_z]."""
