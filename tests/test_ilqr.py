@@ -451,3 +451,29 @@ def test_feedback_warm_start_beats_the_shifted_plan_on_an_unstable_system():
         initial_costs[mode] = p.last_result.cost_history[0]
     assert bool((initial_costs["feedback"][:2] < 0.5 * initial_costs["shift"][:2]).all())
     torch.testing.assert_close(initial_costs["feedback"][2], initial_costs["shift"][2])
+
+
+def test_a_model_that_blows_up_never_yields_non_finite_controls():
+    """A learned model can leave its finite range along a warm start (the pendulum E2C run whose
+    planner returned NaN torques from step 55): non-finite initial controls start at 0, a
+    nominal trajectory of infinite or NaN cost is replaced by the first finite candidate, and
+    the controls returned are finite; where the model stays finite, the result is unchanged."""
+    (A, Bm, c), (step, linearize), cost, x0, H = lqr_problem()
+    B, m = x0.shape[0], Bm.shape[1]
+    reference = ilqr(x0, torch.zeros(H, B, m, dtype=F64), (step, linearize), cost,
+                     -torch.ones(m), torch.ones(m), iters=5)
+
+    def fragile_step(x, u):                      # NaN once any control exceeds 0.5 in size
+        out = step(x, u)
+        return torch.where((u.abs() > 0.5).any(-1, keepdim=True), torch.nan, out)
+
+    u_init = torch.zeros(H, B, m, dtype=F64)
+    u_init[0, 0, 0] = torch.nan                  # a NaN warm start for episode 0 ...
+    u_init[1, 1, 0] = 0.9                        # ... and one that blows the model up for episode 1
+    res = ilqr(x0, u_init, (fragile_step, linearize), cost, -torch.ones(m), torch.ones(m),
+               iters=5)
+    assert bool(torch.isfinite(res.u).all()) and bool(torch.isfinite(res.cost).all())
+    assert float(res.cost[1]) < float("inf")     # the blown-up start was replaced
+    same = ilqr(x0, torch.zeros(H, B, m, dtype=F64), (step, linearize), cost, -torch.ones(m),
+                torch.ones(m), iters=5)
+    torch.testing.assert_close(same.u, reference.u, rtol=0, atol=0)

@@ -403,7 +403,10 @@ def ilqr(x0: Tensor, u_init: Tensor, dynamics: Union[Dynamics, tuple[StepFn, Lin
     Freezing is per episode, so solving B episodes together equals solving each alone.
 
     Args:
-        x0: [B, n] start states. u_init: [H, B, m] initial controls (clamped into the box).
+        x0: [B, n] start states. u_init: [H, B, m] initial controls (clamped into the box;
+            non-finite ones start at 0, and an episode whose warm start costs a non-finite
+            amount restarts from u = 0). The returned controls are finite; a candidate whose
+            cost is not finite is never accepted.
         dynamics: object with `.step` / `.linearize`, or a `(step, linearize)` tuple.
         cost: `QuadraticCost` with goal [B, n]. u_low, u_high: [m] (or scalars) box bounds.
         iters: maximum number of iterations. alphas: line-search step sizes.
@@ -427,9 +430,22 @@ def ilqr(x0: Tensor, u_init: Tensor, dynamics: Union[Dynamics, tuple[StepFn, Lin
     alphas_t = torch.as_tensor(alphas, dtype=x0.dtype, device=x0.device)
     arange_b = torch.arange(batch, device=x0.device)
 
-    u_bar = _clamp_box(u_init.to(x0), u_low, u_high)                     # [H, B, m]
+    u_init = u_init.to(x0)
+    bad = ~torch.isfinite(u_init)
+    if bool(bad.any()):   # a warm start through a model that blew up: those controls start at 0
+        u_init, x_init = torch.where(bad, torch.zeros_like(u_init), u_init), None
+    u_bar = _clamp_box(u_init, u_low, u_high)                             # [H, B, m]
     x_bar = rollout(dynamics.step, x0, u_bar) if x_init is None else x_init.to(x0)
     J = cost.trajectory_cost(x_bar, u_bar)                                # [B]
+    lost = ~torch.isfinite(J)
+    if bool(lost.any()):   # the model left its finite range along the warm start: restart those
+        u_bar = torch.where(lost[None, :, None],                          # episodes from u = 0
+                            _clamp_box(torch.zeros_like(u_bar), u_low, u_high), u_bar)
+        x_bar = torch.where(lost[None, :, None], rollout(dynamics.step, x0, u_bar), x_bar)
+        J = cost.trajectory_cost(x_bar, u_bar)
+    # still not finite: inf, so that any finite candidate is an improvement (a NaN cost would
+    # reject every one and return controls that blow the model up)
+    J = torch.where(torch.isfinite(J), J, torch.full_like(J, torch.inf))
     mu = torch.full((batch,), float(mu_init), dtype=x0.dtype, device=x0.device)
     done = torch.zeros(batch, dtype=torch.bool, device=x0.device)
     history, accepted_hist, alpha_hist = [J], [], []
@@ -474,7 +490,7 @@ def ilqr(x0: Tensor, u_init: Tensor, dynamics: Union[Dynamics, tuple[StepFn, Lin
 
         # the predicted change only signals convergence for a (nearly) unregularised step: a
         # large mu shrinks k and with it the prediction, far from a minimum
-        scale = tol * J_old.abs()
+        scale = torch.where(torch.isfinite(J_old), tol * J_old.abs(), torch.zeros_like(J_old))
         newly_done = ((ok & (mu_used <= mu_min) & ((dV1 + dV2).abs() <= scale))
                       | (accept & (improvement <= scale)) | (mu > mu_max))
         history.append(J)
