@@ -212,15 +212,13 @@ def latent_costs(run, episode) -> dict:
     from bench.config import derived_sizes
     from bench.episodes import plan_episode
     from bench.models import MODELS
-    from bench.recording import encode_observations, true_trajectory_obs
+    from bench.recording import encode_observations, encode_states, true_trajectory_obs
 
     cfg, domain, model = run.cfg, run.domain, run.model
     H = derived_sizes(cfg).mpc_horizon
     oracle, _ = plan_episode(cfg, domain, MODELS.get("oracle"), None,
                              torch.Generator().manual_seed(int(cfg.seed)), run.device)
-    two = domain.n_frames == 2
-    zg = torch.as_tensor(encode_observations(model, domain.observe(
-        episode.goal if two else None, episode.goal)))
+    zg = torch.as_tensor(encode_states(model, domain, episode.goal))      # the goal at rest
     policy = MODELS.get(cfg.model.name).make_policy(domain, model, cfg.plan, H, 1,
                                                      torch.Generator(), run.device)
 

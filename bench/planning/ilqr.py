@@ -404,9 +404,9 @@ def ilqr(x0: Tensor, u_init: Tensor, dynamics: Union[Dynamics, tuple[StepFn, Lin
 
     Args:
         x0: [B, n] start states. u_init: [H, B, m] initial controls (clamped into the box;
-            non-finite ones start at 0, and an episode whose warm start costs a non-finite
-            amount restarts from u = 0). The returned controls are finite; a candidate whose
-            cost is not finite is never accepted.
+            an episode whose warm start costs a non-finite amount, a NaN control among them,
+            restarts from u = 0). The returned controls are finite; a candidate whose cost is
+            not finite is never accepted.
         dynamics: object with `.step` / `.linearize`, or a `(step, linearize)` tuple.
         cost: `QuadraticCost` with goal [B, n]. u_low, u_high: [m] (or scalars) box bounds.
         iters: maximum number of iterations. alphas: line-search step sizes.
@@ -430,16 +430,12 @@ def ilqr(x0: Tensor, u_init: Tensor, dynamics: Union[Dynamics, tuple[StepFn, Lin
     alphas_t = torch.as_tensor(alphas, dtype=x0.dtype, device=x0.device)
     arange_b = torch.arange(batch, device=x0.device)
 
-    u_init = u_init.to(x0)
-    bad = ~torch.isfinite(u_init)
-    if bool(bad.any()):   # a warm start through a model that blew up: those controls start at 0
-        u_init, x_init = torch.where(bad, torch.zeros_like(u_init), u_init), None
-    u_bar = _clamp_box(u_init, u_low, u_high)                             # [H, B, m]
+    u_bar = _clamp_box(u_init.to(x0), u_low, u_high)                     # [H, B, m]
     x_bar = rollout(dynamics.step, x0, u_bar) if x_init is None else x_init.to(x0)
     J = cost.trajectory_cost(x_bar, u_bar)                                # [B]
-    lost = ~torch.isfinite(J)
-    if bool(lost.any()):   # the model left its finite range along the warm start: restart those
-        u_bar = torch.where(lost[None, :, None],                          # episodes from u = 0
+    lost = ~torch.isfinite(J)   # a NaN control, or a model that left its finite range along
+    if bool(lost.any()):        # the warm start: those episodes restart from u = 0
+        u_bar = torch.where(lost[None, :, None],
                             _clamp_box(torch.zeros_like(u_bar), u_low, u_high), u_bar)
         x_bar = torch.where(lost[None, :, None], rollout(dynamics.step, x0, u_bar), x_bar)
         J = cost.trajectory_cost(x_bar, u_bar)
