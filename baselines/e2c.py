@@ -62,7 +62,7 @@ class E2C(LatentModel):
         self.kl_lambda = float(kl_lambda)
         self.variant = check_variant(variant, VARIANTS, "e2c")
 
-    def loss(self, batch: Batch) -> tuple[Tensor, dict[str, Tensor]]:
+    def pair_loss(self, batch: Batch) -> tuple[Tensor, dict[str, Tensor]]:
         x, u, x_next = batch["x"], batch["u"], batch["x_next"]
         (mu0, mu1), (logvar0, logvar1) = self.encode_pair(x, x_next)
         z0 = reparameterize(mu0, logvar0)                               # [B, n_z]

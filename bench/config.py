@@ -77,6 +77,9 @@ class EnvConfig:
     eigenmap_epochs: int = 0               # encoder started on the data's eigenmap (bench/eigenmap.py); 0: off
     eigenmap_graph: str = "overlap"        # its graph: overlap (shared moving pixels) | knn (pixel-space neighbours)
     eigenmap_neighbours: int = 15          # knn: k (pendulum quick: README, "Pendulum")
+    rollout_steps: int = 1                 # K > 1: training samples go on for K steps and the loss adds the
+                                           # K-1-step open-loop term (rce.latent.LatentModel.rollout_nll; not in the paper); 1: off
+    rollout_weight: float = 1.0            # its weight (per step, beside the model's own loss)
     model_params: Dict[str, Any] = field(default_factory=dict)  # per-model overrides, e.g. rce:
 
 
@@ -227,6 +230,13 @@ def validate(cfg) -> None:
            cfg.env.eigenmap_graph, " or ".join(EIGENMAP_GRAPHS))
     _check(cfg.env.eigenmap_neighbours >= 1, "env.eigenmap_neighbours", cfg.env.eigenmap_neighbours,
            "an integer >= 1")
+    _check(cfg.env.rollout_steps >= 1, "env.rollout_steps", cfg.env.rollout_steps,
+           "an integer >= 1 (1: pairs only, the paper)")
+    _check(math.isfinite(cfg.env.rollout_weight) and cfg.env.rollout_weight >= 0,
+           "env.rollout_weight", cfg.env.rollout_weight, "a finite float >= 0")
+    _check(cfg.env.rollout_steps == 1 or cfg.train.parallel_seeds == 1, "train.parallel_seeds",
+           cfg.train.parallel_seeds, "1 while env.rollout_steps > 1 (the stacked-seeds trainer "
+           "takes pairs only)")
     _check(cfg.plan.episodes >= 1, "plan.episodes", cfg.plan.episodes, "an integer >= 1")
     _check(cfg.train.parallel_seeds >= 1, "train.parallel_seeds", cfg.train.parallel_seeds,
            "an integer >= 1 (1: one seed per process)")

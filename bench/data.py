@@ -5,6 +5,11 @@ the action box; two-frame domains sample s_{t-1}, reach s_t with a random action
 u_t. The cache key holds everything that determines the data (domain parameters, the noise as a
 float, sample count, seed, split, code version), so two noise levels never share an entry.
 Images are stored as uint8 (greyscale x 255) and turned into float32 per batch.
+
+With steps K > 1 (env.rollout_steps; not in the paper) each sample goes on for K - 1 more random
+actions: u_more [N, K-1, n_u] and the observations after them, x_more [N, K-1, C, H, W]
+(x_{t+2} .. x_{t+K}). Those draws come after the triple's, so the triples are the same as at
+K = 1 with the same seed.
 """
 from __future__ import annotations
 
@@ -31,33 +36,48 @@ FLOAT_BUDGET_BYTES = 1 << 30  # training images kept as float32 in memory up to 
 
 @dataclass
 class Dataset:
-    """Tensors of one split: x, x_next uint8 [N, C, H, W]; u float32 [N, n_u]; s, s_next float64."""
+    """Tensors of one split: x, x_next uint8 [N, C, H, W]; u float32 [N, n_u]; s, s_next float64;
+    with more steps (module docstring) x_more uint8 [N, K-1, C, H, W], u_more [N, K-1, n_u]."""
 
     x: torch.Tensor
     u: torch.Tensor
     x_next: torch.Tensor
     s: torch.Tensor
     s_next: torch.Tensor
+    x_more: torch.Tensor | None = None
+    u_more: torch.Tensor | None = None
 
     def __len__(self) -> int:
         return self.u.shape[0]
 
+    @property
+    def steps(self) -> int:
+        """K: the steps each sample spans (1: triples only)."""
+        return 1 if self.u_more is None else 1 + self.u_more.shape[1]
+
     def batch(self, idx: torch.Tensor, device: torch.device) -> dict[str, torch.Tensor]:
         """Images as float32 in [0, 1] on `device` (uint8 images are converted per batch)."""
-        return {"x": as_float_images(self.x[idx].to(device, non_blocking=True)),
-                "u": self.u[idx].to(device, non_blocking=True),
-                "x_next": as_float_images(self.x_next[idx].to(device, non_blocking=True))}
+        out = {"x": as_float_images(self.x[idx].to(device, non_blocking=True)),
+               "u": self.u[idx].to(device, non_blocking=True),
+               "x_next": as_float_images(self.x_next[idx].to(device, non_blocking=True))}
+        if self.u_more is not None:
+            out["x_more"] = as_float_images(self.x_more[idx].to(device, non_blocking=True))
+            out["u_more"] = self.u_more[idx].to(device, non_blocking=True)
+        return out
 
     def resident(self, device: torch.device, float_budget_bytes: int = FLOAT_BUDGET_BYTES) -> "Dataset":
         """The training tensors (x, u, x_next) moved to `device` once, so that no batch copies
         from the host; images as float32 in [0, 1] when both fit in `float_budget_bytes`
         (no per-batch conversion), else kept uint8 there. The true states stay on the host."""
-        float_bytes = 2 * self.x.numel() * 4
+        images = [self.x, self.x_next] + ([] if self.x_more is None else [self.x_more])
+        float_bytes = sum(t.numel() for t in images) * 4
         if float_bytes <= float_budget_bytes and self.x.dtype == torch.uint8:
-            x, x_next = (as_float_images(t.to(device)) for t in (self.x, self.x_next))
+            images = [as_float_images(t.to(device)) for t in images]
         else:
-            x, x_next = self.x.to(device), self.x_next.to(device)
-        return Dataset(x=x, u=self.u.to(device), x_next=x_next, s=self.s, s_next=self.s_next)
+            images = [t.to(device) for t in images]
+        return Dataset(x=images[0], u=self.u.to(device), x_next=images[1], s=self.s,
+                       s_next=self.s_next, x_more=images[2] if len(images) > 2 else None,
+                       u_more=None if self.u_more is None else self.u_more.to(device))
 
 
 def as_float_images(images: torch.Tensor) -> torch.Tensor:
@@ -69,8 +89,9 @@ def to_uint8(images: np.ndarray) -> np.ndarray:
     return np.clip(np.rint(images * 255.0), 0, 255).astype(np.uint8)
 
 
-def generate(domain: Domain, n: int, seed: int) -> dict[str, np.ndarray]:
-    """Sample n triples from `domain` with a generator seeded by `seed`."""
+def generate(domain: Domain, n: int, seed: int, steps: int = 1) -> dict[str, np.ndarray]:
+    """Sample n triples from `domain` with a generator seeded by `seed`; steps > 1: each goes on
+    for steps - 1 more random actions (x_more, u_more; the module docstring)."""
     rng = np.random.default_rng(seed)
     if domain.n_frames == 2:
         s_prev = domain.sample_states(rng, n)                           # [n, ds]
@@ -95,30 +116,63 @@ def generate(domain: Domain, n: int, seed: int) -> dict[str, np.ndarray]:
         else:
             before = to_uint8(domain.render(s_prev[lo:hi]))
             x[lo:hi], x_next[lo:hi] = np.stack([before, now], 1), np.stack([now, after], 1)
-    return {"x": x, "u": u.astype(np.float32), "x_next": x_next, "s": s, "s_next": s_next}
+    out = {"x": x, "u": u.astype(np.float32), "x_next": x_next, "s": s, "s_next": s_next}
+    if steps > 1:
+        out.update(_more_steps(domain, rng, s_next, steps - 1))
+    return out
 
 
-def cache_key(domain: Domain, n: int, seed: int, split: str) -> dict:
-    return {"domain": domain.name, "physics": domain.params, "noise": float(domain.noise),
-            "n": int(n), "seed": int(seed), "split": split, "obs_shape": list(domain.obs_shape),
-            "version": DATA_VERSION}
+def _more_steps(domain: Domain, rng: np.random.Generator, s_next: np.ndarray,
+                more: int) -> dict[str, np.ndarray]:
+    """`more` further random actions from s_next, and the observations after each (each state
+    rendered once: an observation's older frame is the previous one's newer)."""
+    n = s_next.shape[0]
+    u_more = np.empty((n, more, domain.action_dim), np.float32)
+    x_more = np.empty((n, more, *domain.obs_shape), np.uint8)
+    now = s_next
+    older = _render_all(domain, now) if domain.n_frames == 2 else None
+    for k in range(more):
+        u_more[:, k] = domain.sample_actions(rng, n)
+        now = domain.step(now, u_more[:, k], rng)
+        newest = _render_all(domain, now)
+        x_more[:, k] = newest[:, None] if older is None else np.stack([older, newest], 1)
+        older = newest if older is not None else None
+    return {"x_more": x_more, "u_more": u_more}
 
 
-def load_or_generate(domain: Domain, n: int, seed: int, split: str, cache_dir: Path | None) -> Dataset:
+def _render_all(domain: Domain, s: np.ndarray) -> np.ndarray:
+    """uint8 frames of every state in s, rendered RENDER_CHUNK at a time."""
+    return np.concatenate([to_uint8(domain.render(s[lo : lo + RENDER_CHUNK]))
+                           for lo in range(0, s.shape[0], RENDER_CHUNK)])
+
+
+def cache_key(domain: Domain, n: int, seed: int, split: str, steps: int = 1) -> dict:
+    key = {"domain": domain.name, "physics": domain.params, "noise": float(domain.noise),
+           "n": int(n), "seed": int(seed), "split": split, "obs_shape": list(domain.obs_shape),
+           "version": DATA_VERSION}
+    if steps > 1:      # only then: the caches made before steps existed keep their keys
+        key["steps"] = int(steps)
+    return key
+
+
+def load_or_generate(domain: Domain, n: int, seed: int, split: str, cache_dir: Path | None,
+                     steps: int = 1) -> Dataset:
     """The split's dataset from the cache, or generated (and cached) when absent or corrupt."""
+    if steps < 1:
+        raise ValueError(f"steps must be an integer >= 1, got {steps!r}")
     split_seed = seed if split == "train" else seed + TEST_SEED_OFFSET
-    key = cache_key(domain, n, split_seed, split)
+    key = cache_key(domain, n, split_seed, split, steps)
     if cache_dir is None:
-        return _to_dataset(generate(domain, n, split_seed))
+        return _to_dataset(generate(domain, n, split_seed, steps))
     digest = stable_hash(key)[:20]
     path = Path(cache_dir) / domain.name / f"{split}-{digest}.npz"
     meta_path = path.with_suffix(".json")
-    arrays = _read_cache(path, meta_path, key)
+    arrays = _read_cache(path, meta_path, key, steps > 1)
     if arrays is None:
         log.info("generating the %s %s split: %d samples (cached in %s)", domain.name, split, n,
                  path.parent)
         t0 = time.perf_counter()
-        arrays = generate(domain, n, split_seed)
+        arrays = generate(domain, n, split_seed, steps)
         log.info("generated the %s %s split in %.0f s", domain.name, split, time.perf_counter() - t0)
         atomic_write(path, lambda tmp: _save_npz(tmp, arrays))
         atomic_write_json(meta_path, {"key": key, "sha256": sha256_file(path)})
@@ -130,7 +184,7 @@ def _save_npz(tmp: Path, arrays: dict[str, np.ndarray]) -> None:
         np.savez(f, **arrays)
 
 
-def _read_cache(path: Path, meta_path: Path, key: dict) -> dict[str, np.ndarray] | None:
+def _read_cache(path: Path, meta_path: Path, key: dict, more: bool) -> dict[str, np.ndarray] | None:
     if not path.exists():
         return None
     try:
@@ -140,13 +194,15 @@ def _read_cache(path: Path, meta_path: Path, key: dict) -> dict[str, np.ndarray]
         if sha256_file(path) != meta.get("sha256"):
             raise ValueError("its checksum does not match (truncated or altered)")
         with np.load(path, allow_pickle=False) as f:
-            return {k: f[k] for k in ("x", "u", "x_next", "s", "s_next")}
+            names = ("x", "u", "x_next", "s", "s_next") + (("x_more", "u_more") if more else ())
+            return {k: f[k] for k in names}
     except (OSError, ValueError, KeyError) as err:
         log.warning("dataset cache %s is unusable (%s); regenerating it", path, err)
         return None
 
 
 def _to_dataset(a: dict[str, np.ndarray]) -> Dataset:
+    more = {k: torch.from_numpy(a[k]) for k in ("x_more", "u_more") if k in a}
     return Dataset(x=torch.from_numpy(a["x"]), u=torch.from_numpy(a["u"]),
                    x_next=torch.from_numpy(a["x_next"]), s=torch.from_numpy(a["s"]),
-                   s_next=torch.from_numpy(a["s_next"]))
+                   s_next=torch.from_numpy(a["s_next"]), **more)

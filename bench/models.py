@@ -68,6 +68,8 @@ def build_model(cfg, domain: Domain, device: torch.device) -> LatentModel | None
         model = entry.build(cfg, domain)
     except TypeError as err:  # an unknown or missing keyword in model.params
         raise ValueError(f"model.params for {cfg.model.name!r} do not fit its constructor: {err}") from None
+    if int(cfg.env.rollout_steps) > 1:    # the same rollout term for every model (rce.latent)
+        model.rollout_weight = float(cfg.env.rollout_weight)
     if cfg.env.net.kind == "conv":   # oneDNN's convolutions run fastest on channels-last weights
         model = model.to(memory_format=torch.channels_last)
     return model.to(device)

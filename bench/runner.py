@@ -281,7 +281,8 @@ def _load_data(run: _Run):
     """The run's training set (returned) and held-out set (kept on the run), timed."""
     t0 = time.perf_counter()
     cache = cache_dir(run.cfg.results_dir)
-    train_set = load_or_generate(run.domain, run.sizes.n_train, run.cfg.seed, "train", cache)
+    train_set = load_or_generate(run.domain, run.sizes.n_train, run.cfg.seed, "train", cache,
+                                 steps=int(run.cfg.env.rollout_steps))
     run.test_set = load_or_generate(run.domain, run.sizes.n_test, run.cfg.seed, "test", cache)
     run.metrics["data_seconds"] = time.perf_counter() - t0
     return train_set

@@ -32,7 +32,7 @@ class TrainingDiverged(RuntimeError):
 
 @dataclass(frozen=True)
 class BlurCurriculum:
-    """Coarse-to-fine training images: x and x_next blurred by a Gaussian of `sigma` px at the
+    """Coarse-to-fine training images: x and x_next (and x_more) blurred by a Gaussian of `sigma` px at the
     first epoch, the blur shrinking linearly to none (sharp images) at epoch `epochs`.
 
     Why (planar; README, Design notes): the agent is 4 lit pixels, so an MLP encoder starts as
@@ -56,7 +56,10 @@ class BlurCurriculum:
         if sigma <= 0.0:
             return batch
         x, x_next = gaussian_blur(torch.stack([batch["x"], batch["x_next"]]), sigma)  # one call
-        return {**batch, "x": x, "x_next": x_next}
+        out = {**batch, "x": x, "x_next": x_next}
+        if "x_more" in batch:
+            out["x_more"] = gaussian_blur(batch["x_more"], sigma)
+        return out
 
 
 def gaussian_blur(images: torch.Tensor, sigma: float) -> torch.Tensor:

@@ -4,7 +4,10 @@ from __future__ import annotations
 import torch
 from torch import Tensor, nn
 
-Batch = dict[str, Tensor]  # x [B, C, H, W], u [B, n_u], x_next [B, C, H, W] (float32)
+from rce.gaussian import log_prob_diag
+
+Batch = dict[str, Tensor]  # x [B, C, H, W], u [B, n_u], x_next [B, C, H, W] (float32); with
+# more steps (env.rollout_steps K > 1) also x_more [B, K-1, C, H, W] and u_more [B, K-1, n_u]
 
 
 def check_variant(variant: str, variants: dict[str, str], model: str) -> str:
@@ -19,7 +22,9 @@ class LatentModel(nn.Module):
     """A locally-linear controllable embedding: encoder, decoder and a local linear transition.
 
     The trainer only calls `begin_epoch` and `loss`; evaluation calls `encode`, `decode` and
-    `predict`; the planner only sees `linearize` / `step` (z' = A z + B u + c).
+    `predict`; the planner only sees `linearize` / `step` (z' = A z + B u + c). A model defines
+    its own loss on the triple (`pair_loss`); `loss` adds, for batches that go on for more
+    steps, the rollout term (`rollout_nll`, weight `rollout_weight`), the same for every model.
 
     Mixed precision (SPEC section 3): while `autocast_dtype` is set (the trainer sets it for
     precision=bf16 and resets it after), every network runs through `forward_net()`: its matmuls and
@@ -31,6 +36,7 @@ class LatentModel(nn.Module):
     n_z: int
     n_u: int
     autocast_dtype: torch.dtype | None = None
+    rollout_weight: float = 0.0   # env.rollout_weight, set by bench.models.build_model
 
     def forward_net(self, module: nn.Module, *args: Tensor):
         """module(*args): under autocast while autocast_dtype is set, outputs as float32."""
@@ -43,9 +49,37 @@ class LatentModel(nn.Module):
     def begin_epoch(self, epoch: int, n_epochs: int) -> None:
         """Hook for loss-weight schedules; most models have none."""
 
-    def loss(self, batch: Batch) -> tuple[Tensor, dict[str, Tensor]]:
-        """(scalar loss to minimise, named per-term means for logging)."""
+    def pair_loss(self, batch: Batch) -> tuple[Tensor, dict[str, Tensor]]:
+        """The model's loss on (x_t, u_t, x_{t+1}): (scalar to minimise, named per-term means)."""
         raise NotImplementedError
+
+    def loss(self, batch: Batch) -> tuple[Tensor, dict[str, Tensor]]:
+        """(scalar loss to minimise, named per-term means for logging): pair_loss, plus
+        rollout_weight x rollout_nll when the batch holds more steps and the weight is > 0."""
+        total, terms = self.pair_loss(batch)
+        if "u_more" in batch and self.rollout_weight > 0:
+            nll = self.rollout_nll(batch).mean()
+            total = total + self.rollout_weight * nll
+            terms = {**terms, "rollout_nll": nll}
+        return total, terms
+
+    def rollout_nll(self, batch: Batch) -> Tensor:
+        """Per sample [B]: sum over k = 2..K of -log q_phi(z_hat_{t+k} | x_{t+k}), with z_hat the
+        model's own open-loop rollout (`step`) from the mean encoding of x_t under u_t .. u_{t+k-1}
+        (not in the paper; each model's pair_loss already fits the one-step prediction). It
+        penalises a transition that is right for one step and drifts after it, the way a
+        planner uses it; gradients reach the encoder through both ends, as RCE's own
+        -log N(z_t; mu_phi(x_t), Sigma_phi(x_t)) term does."""
+        x_more, u_more = batch["x_more"], batch["u_more"]
+        n, more = u_more.shape[:2]
+        mu, logvar = self.encode(torch.cat([batch["x"], x_more.flatten(0, 1)]))
+        mu_more, logvar_more = (t[n:].unflatten(0, (n, more)) for t in (mu, logvar))
+        z = self.step(mu[:n], batch["u"])                      # z_hat_{t+1}
+        nll = torch.zeros(n, device=z.device)
+        for k in range(more):
+            z = self.step(z, u_more[:, k])                     # z_hat_{t+k+2}
+            nll = nll - log_prob_diag(z, mu_more[:, k], logvar_more[:, k])
+        return nll
 
     def encode(self, x: Tensor) -> tuple[Tensor, Tensor]:
         return self.forward_net(self.encoder, x)

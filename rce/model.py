@@ -105,7 +105,7 @@ class RCE(LatentModel):
         frac = 1.0 if span <= 0 else min(1.0, epoch / span)
         self.middle_weight = start + (end - start) * frac
 
-    def loss(self, batch: Batch) -> tuple[Tensor, dict[str, Tensor]]:
+    def pair_loss(self, batch: Batch) -> tuple[Tensor, dict[str, Tensor]]:
         x, u, x_next = batch["x"], batch["u"], batch["x_next"]
         (mu0, mu1), (logvar0, logvar1) = self.encode_pair(x, x_next)
         # mu0, logvar0: p(z_t|x_t) = q_phi(.|x_t); mu1, logvar1: q_phi(z_hat_{t+1}|x_{t+1})  [B, n_z]

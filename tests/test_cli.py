@@ -48,6 +48,21 @@ def test_smoke_run_writes_a_complete_run_directory(tmp_path, model):
     assert "profile.epochs 2 -> 1" in other.stderr   # names what differs, the stored value first
 
 
+def test_the_rollout_term_trains_on_longer_samples_when_asked(tmp_path):
+    """env.rollout_steps=3: the training set has its own cache entry of 3-step samples and the
+    training log a rollout_nll column; the pairs-only run beside it has neither."""
+    for steps in (1, 3):
+        out = rce_bench("run", "model=rce", "env=planar", "profile=smoke", f"env.rollout_steps={steps}",
+                        f"results_dir={tmp_path / str(steps)}")
+        assert out.returncode == 0, out.stderr
+        run = tmp_path / str(steps) / "runs" / "smoke" / "planar" / "rce" / "noise=0" / "seed=0"
+        header = (run / "train_log.csv").read_text().splitlines()[0].split(",")
+        assert ("rollout_nll" in header) == (steps > 1)
+        metas = [json.loads(m.read_text())["key"]
+                 for m in (tmp_path / str(steps) / "cache").rglob("train-*.json")]
+        assert [m.get("steps", 1) for m in metas] == [steps]
+
+
 @pytest.mark.parametrize("args, needle", [
     (["model=foo"], "unknown model 'foo'; valid: e2c, oracle, random, rce"),
     (["env=mars"], "unknown env 'mars'; valid: "),
@@ -72,6 +87,10 @@ def test_smoke_run_writes_a_complete_run_directory(tmp_path, model):
      "env.model_params.rce.middle_weight_start=VALUE instead"),
     (["+env.physics.obstacle_colision_radius=0"],
      "unknown planar params ['obstacle_colision_radius']; valid: action_limit,"),
+    (["env.rollout_steps=0"], "invalid value for env.rollout_steps: 0; valid: an integer >= 1"),
+    (["env.rollout_weight=-1"], "invalid value for env.rollout_weight: -1.0; valid: a finite float >= 0"),
+    (["env.rollout_steps=3", "train.parallel_seeds=2"],
+     "invalid value for train.parallel_seeds: 2; valid: 1 while env.rollout_steps > 1"),
     (["noise=abc"], "could not be converted to Float"),
     (["seed=1.5"], "could not be converted to Integer"),
     (["device=tpu"], "invalid value for device: 'tpu'; valid: cpu | cuda | auto"),

@@ -4,7 +4,7 @@ import torch
 from omegaconf import OmegaConf
 
 from baselines.e2c import E2C
-from rce.gaussian import kl_diag
+from rce.gaussian import kl_diag, log_prob_diag
 from rce.linalg import rank_one_apply
 from rce.model import RCE
 
@@ -103,3 +103,51 @@ def test_e2c_transition_kl_counts_the_variance_once():
     A = torch.eye(3, dtype=torch.float64).expand(4, 3, 3)
     got = kl_rank_one_to_diag(m0, A, l0, torch.zeros(4, dtype=torch.float64), m1, l1)
     assert torch.allclose(got, kl_diag(m0, l0, m1, l1))
+
+
+def _more_steps(batch, seed=1):
+    """The toy system two more steps on: x_more [n, 2, 1, 8, 8], u_more [n, 2, 2]."""
+    g = torch.Generator().manual_seed(seed)
+    n = batch["u"].shape[0]
+    pos = batch["x_next"][:, 0].flatten(1).argmax(1)
+    pos = torch.stack([pos // 8, pos % 8], 1)
+    u_more, frames = [], []
+    for _ in range(2):
+        u = torch.randint(-1, 2, (n, 2), generator=g)
+        pos = (pos + u).clamp(0, 6)
+        u_more.append(u.float())
+        frames.append(_dots(pos))
+    return {**batch, "x_more": torch.stack(frames, 1), "u_more": torch.stack(u_more, 1)}
+
+
+@pytest.mark.parametrize("cls", [RCE, E2C])
+def test_rollout_term_is_the_models_own_open_loop_prediction(cls):
+    torch.manual_seed(0)
+    model = cls(SHAPE, 2, 3, NET, TRANS)
+    batch = _more_steps(_batch())
+    # by hand: roll the mean encoding of x_t through `step`, score steps 2 and 3 under q(.|x)
+    mu, _ = model.encode(batch["x"])
+    z = model.step(model.step(mu, batch["u"]), batch["u_more"][:, 0])
+    m2, lv2 = model.encode(batch["x_more"][:, 0])
+    z3 = model.step(z, batch["u_more"][:, 1])
+    m3, lv3 = model.encode(batch["x_more"][:, 1])
+    expected = -(log_prob_diag(z, m2, lv2) + log_prob_diag(z3, m3, lv3))
+    assert torch.allclose(model.rollout_nll(batch), expected, rtol=1e-5, atol=1e-4)
+    # off (weight 0, the default) or pairs only: the model's own loss; on: loss + weight x term
+    torch.manual_seed(5)
+    own, terms = model.loss(batch)
+    assert "rollout_nll" not in terms
+    model.rollout_weight = 0.5
+    torch.manual_seed(5)
+    pair, _ = model.pair_loss(batch)
+    torch.manual_seed(5)
+    total, terms = model.loss(batch)
+    assert torch.allclose(own, pair)
+    assert torch.allclose(total, pair + 0.5 * expected.mean(), rtol=1e-5)
+    assert torch.allclose(terms["rollout_nll"], expected.mean(), rtol=1e-5)
+    # its gradient reaches the transition and the encoder
+    model.zero_grad()
+    model.rollout_nll(batch).mean().backward()
+    transition = model.linearization if cls is RCE else model.transition
+    for net in (transition, model.encoder):
+        assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in net.parameters())
