@@ -60,6 +60,7 @@ class BlurConfig:
 
 
 EIGENMAP_GRAPHS = ("overlap", "knn")     # env.eigenmap_graph (bench/eigenmap.py)
+ROLLOUT_TARGETS = ("fixed", "trained")   # env.rollout_targets (rce.latent.LatentModel.rollout_nll)
 
 
 @dataclass
@@ -80,6 +81,7 @@ class EnvConfig:
     rollout_steps: int = 1                 # K > 1: training samples go on for K steps and the loss adds the
                                            # K-1-step open-loop term (rce.latent.LatentModel.rollout_nll; not in the paper); 1: off
     rollout_weight: float = 1.0            # its weight (per step, beside the model's own loss)
+    rollout_targets: str = "fixed"         # its targets q(z|x_{t+k}): fixed (no gradient) | trained
     model_params: Dict[str, Any] = field(default_factory=dict)  # per-model overrides, e.g. rce:
 
 
@@ -234,6 +236,8 @@ def validate(cfg) -> None:
            "an integer >= 1 (1: pairs only, the paper)")
     _check(math.isfinite(cfg.env.rollout_weight) and cfg.env.rollout_weight >= 0,
            "env.rollout_weight", cfg.env.rollout_weight, "a finite float >= 0")
+    _check(cfg.env.rollout_targets in ROLLOUT_TARGETS, "env.rollout_targets",
+           cfg.env.rollout_targets, " | ".join(ROLLOUT_TARGETS))
     _check(cfg.env.rollout_steps == 1 or cfg.train.parallel_seeds == 1, "train.parallel_seeds",
            cfg.train.parallel_seeds, "1 while env.rollout_steps > 1 (the stacked-seeds trainer "
            "takes pairs only)")

@@ -70,6 +70,7 @@ def build_model(cfg, domain: Domain, device: torch.device) -> LatentModel | None
         raise ValueError(f"model.params for {cfg.model.name!r} do not fit its constructor: {err}") from None
     if int(cfg.env.rollout_steps) > 1:    # the same rollout term for every model (rce.latent)
         model.rollout_weight = float(cfg.env.rollout_weight)
+        model.rollout_targets = str(cfg.env.rollout_targets)
     if cfg.env.net.kind == "conv":   # oneDNN's convolutions run fastest on channels-last weights
         model = model.to(memory_format=torch.channels_last)
     return model.to(device)

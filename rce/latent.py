@@ -37,6 +37,7 @@ class LatentModel(nn.Module):
     n_u: int
     autocast_dtype: torch.dtype | None = None
     rollout_weight: float = 0.0   # env.rollout_weight, set by bench.models.build_model
+    rollout_targets: str = "fixed"  # env.rollout_targets: fixed | trained (rollout_nll)
 
     def forward_net(self, module: nn.Module, *args: Tensor):
         """module(*args): under autocast while autocast_dtype is set, outputs as float32."""
@@ -68,13 +69,22 @@ class LatentModel(nn.Module):
         model's own open-loop rollout (`step`) from the mean encoding of x_t under u_t .. u_{t+k-1}
         (not in the paper; each model's pair_loss already fits the one-step prediction). It
         penalises a transition that is right for one step and drifts after it, the way a
-        planner uses it; gradients reach the encoder through both ends, as RCE's own
-        -log N(z_t; mu_phi(x_t), Sigma_phi(x_t)) term does."""
+        planner uses it. rollout_targets "fixed": the targets q_phi(.|x_{t+k}) are held fixed
+        (no gradient), as PlaNet's latent overshooting holds its posteriors, so the term trains
+        the transition and the start's encoding only; "trained": gradients reach the targets
+        too (then the encoder can pay the term by widening its sigmas or shrinking the map:
+        README, "Pendulum")."""
         x_more, u_more = batch["x_more"], batch["u_more"]
         n, more = u_more.shape[:2]
-        mu, logvar = self.encode(torch.cat([batch["x"], x_more.flatten(0, 1)]))
-        mu_more, logvar_more = (t[n:].unflatten(0, (n, more)) for t in (mu, logvar))
-        z = self.step(mu[:n], batch["u"])                      # z_hat_{t+1}
+        if self.rollout_targets == "fixed":
+            mu0, _ = self.encode(batch["x"])
+            with torch.no_grad():
+                mu_more, logvar_more = self.encode(x_more.flatten(0, 1))
+        else:
+            mu, logvar = self.encode(torch.cat([batch["x"], x_more.flatten(0, 1)]))
+            mu0, mu_more, logvar_more = mu[:n], mu[n:], logvar[n:]
+        mu_more, logvar_more = (t.unflatten(0, (n, more)) for t in (mu_more, logvar_more))
+        z = self.step(mu0, batch["u"])                         # z_hat_{t+1}
         nll = torch.zeros(n, device=z.device)
         for k in range(more):
             z = self.step(z, u_more[:, k])                     # z_hat_{t+k+2}

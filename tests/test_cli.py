@@ -89,6 +89,7 @@ def test_the_rollout_term_trains_on_longer_samples_when_asked(tmp_path):
      "unknown planar params ['obstacle_colision_radius']; valid: action_limit,"),
     (["env.rollout_steps=0"], "invalid value for env.rollout_steps: 0; valid: an integer >= 1"),
     (["env.rollout_weight=-1"], "invalid value for env.rollout_weight: -1.0; valid: a finite float >= 0"),
+    (["env.rollout_targets=frozen"], "invalid value for env.rollout_targets: 'frozen'; valid: fixed | trained"),
     (["env.rollout_steps=3", "train.parallel_seeds=2"],
      "invalid value for train.parallel_seeds: 2; valid: 1 while env.rollout_steps > 1"),
     (["noise=abc"], "could not be converted to Float"),

@@ -145,9 +145,14 @@ def test_rollout_term_is_the_models_own_open_loop_prediction(cls):
     assert torch.allclose(own, pair)
     assert torch.allclose(total, pair + 0.5 * expected.mean(), rtol=1e-5)
     assert torch.allclose(terms["rollout_nll"], expected.mean(), rtol=1e-5)
-    # its gradient reaches the transition and the encoder
-    model.zero_grad()
-    model.rollout_nll(batch).mean().backward()
-    transition = model.linearization if cls is RCE else model.transition
-    for net in (transition, model.encoder):
-        assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in net.parameters())
+    # its gradient reaches the transition and the encoder, and the targets only when trained
+    for targets in ("fixed", "trained"):
+        model.rollout_targets = targets
+        assert torch.allclose(model.rollout_nll(batch), expected, rtol=1e-5, atol=1e-4)
+        model.zero_grad()
+        x_more = batch["x_more"].clone().requires_grad_(True)
+        model.rollout_nll({**batch, "x_more": x_more}).mean().backward()
+        transition = model.linearization if cls is RCE else model.transition
+        for net in (transition, model.encoder):
+            assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in net.parameters())
+        assert (x_more.grad is not None and x_more.grad.abs().sum() > 0) == (targets == "trained")
