@@ -66,8 +66,8 @@ class Dataset:
         return out
 
     def resident(self, device: torch.device, float_budget_bytes: int = FLOAT_BUDGET_BYTES) -> "Dataset":
-        """The training tensors (x, u, x_next) moved to `device` once, so that no batch copies
-        from the host; images as float32 in [0, 1] when both fit in `float_budget_bytes`
+        """The training tensors (x, u, x_next; x_more, u_more if any) moved to `device` once, so
+        that no batch copies from the host; images as float32 in [0, 1] when all fit in `float_budget_bytes`
         (no per-batch conversion), else kept uint8 there. The true states stay on the host."""
         images = [self.x, self.x_next] + ([] if self.x_more is None else [self.x_more])
         float_bytes = sum(t.numel() for t in images) * 4
@@ -135,8 +135,10 @@ def _more_steps(domain: Domain, rng: np.random.Generator, s_next: np.ndarray,
         u_more[:, k] = domain.sample_actions(rng, n)
         now = domain.step(now, u_more[:, k], rng)
         newest = _render_all(domain, now)
-        x_more[:, k] = newest[:, None] if older is None else np.stack([older, newest], 1)
-        older = newest if older is not None else None
+        if older is None:                                   # one frame per observation
+            x_more[:, k] = newest[:, None]
+        else:
+            x_more[:, k], older = np.stack([older, newest], 1), newest
     return {"x_more": x_more, "u_more": u_more}
 
 
