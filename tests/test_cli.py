@@ -36,6 +36,9 @@ def test_smoke_run_writes_a_complete_run_directory(tmp_path, model):
     if learned:
         log = (run / "train_log.csv").read_text().splitlines()
         assert len(log) == 1 + 2  # header + the smoke profile's 2 epochs
+        assert "rollout_nll" not in log[0]          # env.rollout_steps 1: pairs only
+        metas = [json.loads(m.read_text())["key"] for m in (tmp_path / "cache").rglob("train-*.json")]
+        assert metas and all("steps" not in m for m in metas)
         assert metrics["recon_loss"] > 0 and metrics["pred_loss"] > 0
     # asked again, the finished run is skipped, not redone
     again = rce_bench("run", f"model={model}", "env=planar", "noise=2", "seed=3", "profile=smoke",
@@ -50,17 +53,14 @@ def test_smoke_run_writes_a_complete_run_directory(tmp_path, model):
 
 def test_the_rollout_term_trains_on_longer_samples_when_asked(tmp_path):
     """env.rollout_steps=3: the training set has its own cache entry of 3-step samples and the
-    training log a rollout_nll column; the pairs-only run beside it has neither."""
-    for steps in (1, 3):
-        out = rce_bench("run", "model=rce", "env=planar", "profile=smoke", f"env.rollout_steps={steps}",
-                        f"results_dir={tmp_path / str(steps)}")
-        assert out.returncode == 0, out.stderr
-        run = tmp_path / str(steps) / "runs" / "smoke" / "planar" / "rce" / "noise=0" / "seed=0"
-        header = (run / "train_log.csv").read_text().splitlines()[0].split(",")
-        assert ("rollout_nll" in header) == (steps > 1)
-        metas = [json.loads(m.read_text())["key"]
-                 for m in (tmp_path / str(steps) / "cache").rglob("train-*.json")]
-        assert [m.get("steps", 1) for m in metas] == [steps]
+    training log a rollout_nll column (the smoke runs above, at 1 step, have neither)."""
+    out = rce_bench("run", "model=rce", "env=planar", "profile=smoke", "env.rollout_steps=3",
+                    f"results_dir={tmp_path}")
+    assert out.returncode == 0, out.stderr
+    run = tmp_path / "runs" / "smoke" / "planar" / "rce" / "noise=0" / "seed=0"
+    assert "rollout_nll" in (run / "train_log.csv").read_text().splitlines()[0].split(",")
+    metas = [json.loads(m.read_text())["key"] for m in (tmp_path / "cache").rglob("train-*.json")]
+    assert [m.get("steps") for m in metas] == [3]
 
 
 @pytest.mark.parametrize("args, needle", [
