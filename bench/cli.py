@@ -13,6 +13,8 @@
     rce-bench calibrate experiment=table1  the domain's goal_kappa from the oracle and random policy
                                            on seeds 0-19 at the table's noise levels
     rce-bench compare RESULTS_A RESULTS_B  two folders' cells side by side (fp32 vs bf16, ...)
+    rce-bench archive RESULTS_DIR DEST     each finished run's record (metrics, config, train
+                                           log) copied into DEST, which alone rebuilds tables
     rce-bench list                         the models, envs, profiles and experiments there are
     rce-bench perf [parts=...] [env=...]   the benchmark (make bench): throughput vs the matmul
                                            peak, planning, data generation, end-to-end runs
@@ -226,6 +228,27 @@ def cmd_compare(args: list[str]) -> int:
     return 0
 
 
+def cmd_archive(args: list[str]) -> int:
+    """`rce-bench archive RESULTS_DIR DEST`: the finished runs' records kept in DEST
+    (results/reference/runs/ is committed), so that `rce-bench table NAME results_dir=DEST`
+    rebuilds the tables after the run folders are gone."""
+    from bench import rundirs
+
+    if len(args) != 2 or any("=" in a or a.startswith("--") for a in args):
+        raise UsageError("usage: rce-bench archive RESULTS_DIR DEST (two folders: where the "
+                         "runs are, and where their records go)")
+    if not rundirs.runs_root(args[0]).is_dir():
+        raise UsageError(f"{args[0]!r} holds no runs/ folder (give a results_dir folder)")
+    try:
+        done = rundirs.archive(*args)
+    except ValueError as err:
+        raise UsageError(str(err)) from None
+    except OSError as err:
+        raise UsageError(f"cannot write the records into {args[1]!r}: {err}") from None
+    print(f"{done.summary_line()} -> {args[1]}", flush=True)
+    return 0
+
+
 def cmd_list(args: list[str]) -> int:
     for group in GROUPS:
         print(f"{group}: {', '.join(group_options(group))}")
@@ -282,7 +305,7 @@ def cmd_perf(args: list[str]) -> int:
 
 COMMANDS = {"run": cmd_run, "perf": cmd_perf, "sweep": cmd_sweep, "table": cmd_table, "record": cmd_record,
             "view": cmd_view, "figure3": cmd_figure, "calibrate": cmd_calibrate,
-            "compare": cmd_compare, "list": cmd_list}
+            "compare": cmd_compare, "archive": cmd_archive, "list": cmd_list}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -7,6 +7,9 @@
       runs/<profile>/<env>/<model>/noise=<n>/seed=<s>.partial/   a run being made
       runs/<profile>/<env>/<model>/noise=<n>/seeds=<a>-<b>.group_checkpoint.pt
 
+A run's record (metrics.json, config.yaml, train_log.csv) is what `archive` keeps in a second
+folder of the same layout (results/reference/runs/, committed): tables rebuild from it alone.
+
 Before 2026-12-16 a run lived at `runs/<env>/<model>/noise=<n>/seed=<s>/` (no profile level,
 LEGACY). Such runs are still read where they are: tables, figures, `record` and a sweep's
 "already done" all find them (a run's profile is in its metrics.json); new runs are written
@@ -164,6 +167,49 @@ def existing_run(results_dir: str | Path, profile: str, env: str, model: str, no
 def existing_run_of(cfg) -> Path:
     return existing_run(cfg.results_dir, cfg.profile.name, cfg.env.name, cfg.model.name,
                         cfg.noise, cfg.seed)
+
+
+# --- the record of a run, kept -------------------------------------------------------------------
+
+# what a table, a comparison and a closing note read; metrics.json last, so that a record
+# whose copy was interrupted is not yet a finished run
+RECORD = (CONFIG, TRAIN_LOG, METRICS)
+
+
+@dataclass
+class Archived:
+    """What archive did: runs whose record it copied, replaced (the source differed: a run
+    re-made with overwrite=true), or found already there unchanged."""
+    copied: list[Path]
+    replaced: list[Path]
+    unchanged: list[Path]
+
+    def summary_line(self) -> str:
+        return (f"{len(self.copied)} runs copied, {len(self.replaced)} replaced, "
+                f"{len(self.unchanged)} unchanged")
+
+
+def archive(results_dir: str | Path, dest: str | Path) -> Archived:
+    """Each finished run's record (config.yaml, train_log.csv, metrics.json; no checkpoint,
+    recording or map) copied from results_dir into dest, in this layout, so that dest alone
+    rebuilds the tables (rce-bench table NAME results_dir=DEST) where the run folders are gone:
+    results/reference/runs/ is committed. A LEGACY source folder is written in the new layout."""
+    src, dest = Path(results_dir).resolve(), Path(dest).resolve()
+    if src == dest:
+        raise ValueError(f"archive from {str(results_dir)!r} into itself: give another folder")
+    done = Archived([], [], [])
+    for folder in run_folders(src):
+        target = run_path(dest, folder.profile, folder.env, folder.model, folder.noise, folder.seed)
+        names = [n for n in RECORD if (folder.path / n).is_file()]
+        stored = [(target / n).read_bytes() if (target / n).is_file() else None for n in names]
+        fresh = [(folder.path / n).read_bytes() for n in names]
+        if stored == fresh:
+            done.unchanged.append(target)
+            continue
+        (done.replaced if (target / METRICS).exists() else done.copied).append(target)
+        for name, data in zip(names, fresh):
+            atomic_write(target / name, lambda tmp, data=data: tmp.write_bytes(data))
+    return done
 
 
 # --- the files of a run ------------------------------------------------------------------------

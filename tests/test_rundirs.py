@@ -146,3 +146,47 @@ def test_a_run_made_before_a_config_key_existed_is_still_this_config(tmp_path, c
     assert main(["run", *RANDOM, "profile=smoke", "env.eigenmap_neighbours=3",
                  f"results_dir={tmp_path}"]) == 2
     assert "another config" in capsys.readouterr().err
+
+
+def test_an_archive_keeps_each_finished_runs_record_and_rebuilds_the_same_table(tmp_path, capsys):
+    from tests.test_tables import OK, SPEC, build
+
+    src, dest = tmp_path / "results", tmp_path / "reference"
+    for (model, noise, seed), values in OK.items():
+        run = write_run(src, model, noise, seed, values)
+        (run / "config.yaml").write_text(f"model:\n  name: {model}\n")
+        (run / "train_log.csv").write_text("epoch,loss\n1,2.5\n")
+        (run / "checkpoint.pt").write_bytes(b"weights")          # not part of the record
+    write_run(src, "rce", 0, 5, (1.0,) * 4, folder="seed=5.partial")   # a run being made
+    legacy = write_run(src, "e2c", 1, 7, (3.0,) * 4, legacy=True)      # before the profile level
+
+    assert main(["archive", str(src), str(dest)]) == 0
+    assert f"{len(OK) + 1} runs copied, 0 replaced, 0 unchanged" in capsys.readouterr().out
+    kept = rundirs.run_folders(dest)
+    assert len(kept) == len(OK) + 1 and not any(f.legacy for f in kept)
+    assert not list(dest.rglob("checkpoint.pt")) and not list(dest.rglob("*.partial"))
+    one = rundirs.run_path(dest, "quick", "planar", *next(iter(OK)))
+    assert sorted(p.name for p in one.iterdir()) == ["config.yaml", "metrics.json", "train_log.csv"]
+    assert rundirs.read_metrics(rundirs.run_path(dest, "quick", "planar", "e2c", 1, 7)) == \
+        rundirs.read_metrics(legacy)
+    assert build(SPEC, dest).markdown == build(SPEC, src).markdown
+
+    # again: nothing to do; a run re-made since (overwrite=true) replaces its record
+    remade = rundirs.run_path(src, "quick", "planar", *next(iter(OK)))
+    rundirs.write_metrics(remade, {**rundirs.read_metrics(remade), "recon_loss": 1.0})
+    done = rundirs.archive(src, dest)
+    assert (len(done.copied), len(done.replaced), len(done.unchanged)) == (0, 1, len(OK))
+    assert rundirs.read_metrics(one)["recon_loss"] == 1.0
+
+
+def test_archive_says_what_is_wrong_with_its_folders(tmp_path, capsys):
+    write_run(tmp_path / "results", "rce", 0, 0)
+    results, dest = str(tmp_path / "results"), str(tmp_path / "dest")
+    for args, says in ((["archive"], "usage: rce-bench archive RESULTS_DIR DEST"),
+                       (["archive", results], "usage: rce-bench archive RESULTS_DIR DEST"),
+                       (["archive", f"results_dir={results}", dest], "usage"),
+                       (["archive", str(tmp_path / "nothing"), dest], "holds no runs/ folder"),
+                       (["archive", results, results], "into itself")):
+        assert main(args) == 2, args
+        assert says in capsys.readouterr().err, args
+    assert not (tmp_path / "dest").exists()
