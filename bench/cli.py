@@ -230,7 +230,7 @@ def cmd_compare(args: list[str]) -> int:
 
 def cmd_archive(args: list[str]) -> int:
     """`rce-bench archive RESULTS_DIR DEST`: the finished runs' records kept in DEST
-    (results/reference/runs/ is committed), so that `rce-bench table NAME results_dir=DEST`
+    (results/reference/records/ is committed), so that `rce-bench table NAME results_dir=DEST`
     rebuilds the tables after the run folders are gone."""
     from bench import rundirs
 

@@ -8,7 +8,7 @@
       runs/<profile>/<env>/<model>/noise=<n>/seeds=<a>-<b>.group_checkpoint.pt
 
 A run's record (metrics.json, config.yaml, train_log.csv) is what `archive` keeps in a second
-folder of the same layout (results/reference/runs/, committed): tables rebuild from it alone.
+folder of the same layout (results/reference/records/, committed): tables rebuild from it alone.
 
 Before 2026-12-16 a run lived at `runs/<env>/<model>/noise=<n>/seed=<s>/` (no profile level,
 LEGACY). Such runs are still read where they are: tables, figures, `record` and a sweep's
@@ -193,7 +193,7 @@ def archive(results_dir: str | Path, dest: str | Path) -> Archived:
     """Each finished run's record (config.yaml, train_log.csv, metrics.json; no checkpoint,
     recording or map) copied from results_dir into dest, in this layout, so that dest alone
     rebuilds the tables (rce-bench table NAME results_dir=DEST) where the run folders are gone:
-    results/reference/runs/ is committed. A LEGACY source folder is written in the new layout."""
+    results/reference/records/ is committed. A LEGACY source folder is written in the new layout."""
     src, dest = Path(results_dir).resolve(), Path(dest).resolve()
     if src == dest:
         raise ValueError(f"archive from {str(results_dir)!r} into itself: give another folder")
