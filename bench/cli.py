@@ -209,9 +209,16 @@ def cmd_calibrate(args: list[str]) -> int:
     return 0
 
 
+def _check_results_folder(folder: str) -> None:
+    """A folder given as a results_dir holds runs/ (else a usage error that says so)."""
+    from bench import rundirs
+
+    if not rundirs.runs_root(folder).is_dir():
+        raise UsageError(f"{folder!r} holds no runs/ folder (give a results_dir folder)")
+
+
 def cmd_compare(args: list[str]) -> int:
     """`rce-bench compare RESULTS_A RESULTS_B [env=NAME]`: two folders' cells side by side."""
-    from bench import rundirs
     from bench.compare import compare
 
     folders = [a for a in args if "=" not in a]
@@ -219,8 +226,7 @@ def cmd_compare(args: list[str]) -> int:
     if len(folders) != 2 or set(opts) - {"env"}:
         raise UsageError("usage: rce-bench compare RESULTS_A RESULTS_B [env=NAME]")
     for folder in folders:
-        if not rundirs.runs_root(folder).is_dir():
-            raise UsageError(f"{folder!r} holds no runs/ folder (give two results_dir folders)")
+        _check_results_folder(folder)
     try:
         print(compare(*folders, env=opts.get("env")))
     except ValueError as err:
@@ -237,8 +243,7 @@ def cmd_archive(args: list[str]) -> int:
     if len(args) != 2 or any("=" in a or a.startswith("--") for a in args):
         raise UsageError("usage: rce-bench archive RESULTS_DIR DEST (two folders: where the "
                          "runs are, and where their records go)")
-    if not rundirs.runs_root(args[0]).is_dir():
-        raise UsageError(f"{args[0]!r} holds no runs/ folder (give a results_dir folder)")
+    _check_results_folder(args[0])
     try:
         done = rundirs.archive(*args)
     except ValueError as err:
