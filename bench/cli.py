@@ -14,7 +14,8 @@
                                            on seeds 0-19 at the table's noise levels
     rce-bench compare RESULTS_A RESULTS_B  two folders' cells side by side (fp32 vs bf16, ...)
     rce-bench archive RESULTS_DIR DEST     each finished run's record (metrics, config, train
-                                           log) copied into DEST, which alone rebuilds tables
+                                           log, map cell) copied into DEST, which alone
+                                           rebuilds tables and figure3
     rce-bench list                         the models, envs, profiles and experiments there are
     rce-bench perf [parts=...] [env=...]   the benchmark (make bench): throughput vs the matmul
                                            peak, planning, data generation, end-to-end runs
@@ -237,7 +238,8 @@ def cmd_compare(args: list[str]) -> int:
 def cmd_archive(args: list[str]) -> int:
     """`rce-bench archive RESULTS_DIR DEST`: the finished runs' records kept in DEST
     (results/reference/records/ is committed), so that `rce-bench table NAME results_dir=DEST`
-    rebuilds the tables after the run folders are gone."""
+    and `rce-bench figure3 ENV results_dir=DEST` rebuild the tables and figures after the run
+    folders are gone."""
     from bench import rundirs
 
     if len(args) != 2 or any("=" in a or a.startswith("--") for a in args):
@@ -274,7 +276,8 @@ def cmd_view(args: list[str]) -> int:
 
 def cmd_figure(args: list[str]) -> int:
     """rce-bench figure3 ENV [results_dir=PATH] [profile=NAME]: the paper's Figure 3 from the
-    runs that exist (of one profile: NAME, else the only one there is)."""
+    runs that exist (of one profile: NAME, else the only one there is): their map cells, or
+    their checkpoints where a run has no map cell yet (bench.figures)."""
     from pathlib import Path as _Path
 
     from bench.figures import figure3

@@ -1,8 +1,10 @@
 """Figures built from the runs that exist: figure3_<env>.png, the paper's Figure 3 per domain.
 
 Figure 3 shows, per model and noise level, the latent map (encoder means of a lattice of true
-states, coloured by the true state) and a predicted trajectory. Each cell here is re-encoded
-from the run's checkpoint (the lowest seed that has one), so the figure needs no recording.
+states, coloured by the true state) and a predicted trajectory. A cell's arrays are the run's
+map_cell.npz (a run writes it when it finishes; `archive` keeps it in the run's record), else
+they are re-encoded from the run's checkpoint and written to map_cell.npz then; so the figure
+needs no recording, and rebuilds from an archive of records where the checkpoints are gone.
 """
 from __future__ import annotations
 
@@ -10,7 +12,6 @@ import logging
 from pathlib import Path
 
 import numpy as np
-import torch
 
 from bench import rundirs
 from bench.io import atomic_write
@@ -19,7 +20,6 @@ log = logging.getLogger(__name__)
 
 FIGURE3_MODELS = ("e2c", "rce")    # the paper's rows (b) E2C and (c) RCE
 CELL_INCHES, DPI = 3.2, 100
-PROBE_SEED, PROBE_STEPS, PROBE_HOLD = 3, 24, 4
 
 
 def figure_runs(results_dir: Path, env: str, profile: str | None = None,
@@ -40,71 +40,50 @@ def noise_levels(folders: list[rundirs.RunFolder]) -> list[float]:
     return sorted({f.noise for f in folders}) or [0.0]
 
 
-def cell_run(folders: list[rundirs.RunFolder], model: str, noise: float) -> Path | None:
-    """The lowest seed of (model, noise) whose run directory holds a checkpoint and config."""
-    seeds = [(f.seed, f.path) for f in folders if f.model == model and f.noise == noise
-             and rundirs.has_checkpoint(f.path) and rundirs.has_config(f.path)]
-    return min(seeds)[1] if seeds else None
+def cell_run(folders: list[rundirs.RunFolder], model: str,
+             noise: float) -> rundirs.RunFolder | None:
+    """The lowest seed of (model, noise) whose run folder holds a map cell, or a checkpoint and
+    config to make one from."""
+    found = [f for f in folders if f.model == model and f.noise == noise
+             and (rundirs.has_map_cell(f.path)
+                  or (rundirs.has_checkpoint(f.path) and rundirs.has_config(f.path)))]
+    return min(found, key=lambda f: f.seed) if found else None
 
 
-def probe_trajectory(domain, map_states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """A fixed random trajectory for the "predicted trajectory" of each cell (the paper's
-    Figure 3a right): from the map state nearest the middle of the map, PROBE_STEPS noise-free
-    true steps of uniform random actions, each held PROBE_HOLD steps so the path travels.
-    Returns (states [T+1, 1, ds], actions [T, 1, du])."""
-    rng = np.random.default_rng(PROBE_SEED)
-    middle = map_states.mean(axis=0)
-    s = map_states[np.argmin(((map_states - middle) ** 2).sum(axis=1))][None]   # [1, ds]
-    states, actions = [s], []
-    u = domain.sample_actions(rng, 1)
-    for t in range(PROBE_STEPS):
-        if t % PROBE_HOLD == 0:
-            u = domain.sample_actions(rng, 1)
-        s = domain.true_step(s, u)
-        states.append(s)
-        actions.append(u)
-    return np.stack(states), np.stack(actions)
-
-
-@torch.no_grad()
-def probe_latents(model, domain, states: np.ndarray,
-                  actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(encoded [T+1, n_z], predicted [T+1, n_z]) along a true trajectory: the encoder means of
-    its observations, and the model's open-loop rollout z_{t+1} = step(z_t, u_t) from the first."""
-    from bench.recording import true_trajectory_obs, encode_observations
-
-    obs = true_trajectory_obs(domain, states)[:, 0]                          # [T+1, C, H, W]
-    encoded = encode_observations(model, obs)
-    z = torch.as_tensor(encoded[:1], dtype=torch.float32)
-    predicted = [z]
-    for u in actions:
-        z = model.step(z, torch.as_tensor(u, dtype=torch.float32))
-        predicted.append(z)
-    return encoded, torch.cat(predicted).double().numpy()
-
-
-def _draw_cell(ax, run_dir: Path) -> str:
-    """One cell: the run's latent map, its encoded probe trajectory and the model's prediction
-    of it. Returns the cell's caption."""
-    from bench.recording import (PLANNED_RGB, Projection, frame_limits, mpl_rgb, encode_states,
-                                 map_colors, map_states)
+def run_map_cell(run_dir: Path) -> dict[str, np.ndarray]:
+    """The run's map cell: its map_cell.npz, else re-encoded from its checkpoint and written to
+    map_cell.npz (a folder that cannot take it still gets its cell drawn)."""
+    cell = rundirs.read_map_cell(run_dir)
+    if cell is not None:
+        return cell
+    from bench.recording import map_cell
     from bench.replay import load_run
 
     run = load_run(run_dir)
-    states = map_states(run.domain)
-    latents = encode_states(run.model, run.domain, states)
-    proj = Projection.fit(latents, dims=2)
-    pts = proj(latents)
+    cell = map_cell(run.model, run.domain)
+    try:
+        rundirs.write_map_cell(run_dir, cell)
+    except OSError as err:
+        log.warning("figure3: map cell of %s not kept (%s)", run_dir, err)
+    return cell
+
+
+def _draw_cell(ax, folder: rundirs.RunFolder) -> str:
+    """One cell: the run's latent map, its encoded probe trajectory and the model's prediction
+    of it. Returns the cell's caption."""
+    from bench.recording import PLANNED_RGB, Projection, frame_limits, mpl_rgb
+
+    run_dir = folder.path
+    cell = run_map_cell(run_dir)
+    proj = Projection.fit(cell["latents"], dims=2)
+    pts = proj(cell["latents"])
     keep = np.isfinite(pts).all(axis=1)
-    ax.scatter(pts[keep, 0], pts[keep, 1], c=map_colors(run.domain, states)[keep], s=5,
-               linewidths=0)
-    p_states, p_actions = probe_trajectory(run.domain, states)
-    encoded, predicted = probe_latents(run.model, run.domain, p_states, p_actions)
-    enc, pred = proj(encoded), proj(predicted)
+    ax.scatter(pts[keep, 0], pts[keep, 1], c=cell["colors"][keep], s=5, linewidths=0)
+    enc, pred = proj(cell["encoded"]), proj(cell["predicted"])
     ax.plot(enc[:, 0], enc[:, 1], color="black", lw=1.4, marker=".", ms=3, label="encoded")
     ax.plot(pred[:, 0], pred[:, 1], color=mpl_rgb(PLANNED_RGB), lw=1.3, ls="--", label="predicted")
     frame_limits(ax, [pts[keep], enc])   # a prediction that runs off is cut at the map's frame
-    caption = f"seed {int(run.cfg.seed)}"
+    caption = f"seed {folder.seed}"
     m = rundirs.read_metrics(run_dir)
     if m is not None:
         try:
@@ -126,10 +105,10 @@ def figure3(results_dir: Path, env: str, out: Path | None = None,
             profile: str | None = None) -> Path:
     """results/figures/figure3_<env>.png: rows E2C, RCE; one column per noise level with runs.
 
-    A cell is the lowest seed with a checkpoint, re-encoded (the map: its lattice of true
-    states, coloured like the recordings; black: the encoded probe trajectory; dashed: the
-    model's open-loop prediction of it from its first latent). A cell with no such run is
-    drawn empty and labelled "missing". The runs are of one profile (figure_runs).
+    A cell is the lowest seed with a map cell or a checkpoint (run_map_cell; the map: its
+    lattice of true states, coloured like the recordings; black: the encoded probe trajectory;
+    dashed: the model's open-loop prediction of it from its first latent). A cell with no such
+    run is drawn empty and labelled "missing". The runs are of one profile (figure_runs).
     """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -147,15 +126,15 @@ def figure3(results_dir: Path, env: str, out: Path | None = None,
             ax = axes[i, j]
             ax.set_xticks([])
             ax.set_yticks([])
-            run_dir = cell_run(folders, model, noise)
-            if run_dir is None:
+            folder = cell_run(folders, model, noise)
+            if folder is None:
                 _draw_missing(ax)
-                caption = "no run with a checkpoint"
+                caption = "no run with a map cell or checkpoint"
             else:
                 try:
-                    caption = _draw_cell(ax, run_dir)
+                    caption = _draw_cell(ax, folder)
                 except Exception as err:  # noqa: BLE001 - one bad run must not sink the figure
-                    log.warning("figure3: cannot draw %s: %s", run_dir, err)
+                    log.warning("figure3: cannot draw %s: %s", folder.path, err)
                     _draw_missing(ax, "missing\n(unreadable run)")
                     caption = type(err).__name__
             ax.set_xlabel(caption, fontsize=7)

@@ -481,6 +481,57 @@ def record_run(out_dir: Path, *, cfg, domain: Domain, model, test_set, episode, 
     return written
 
 
+# --- Figure 3's cell of a run (bench.figures draws it; a run keeps it as map_cell.npz) ----------
+
+PROBE_SEED, PROBE_STEPS, PROBE_HOLD = 3, 24, 4
+
+
+def probe_trajectory(domain, map_states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A fixed random trajectory for the "predicted trajectory" of each cell (the paper's
+    Figure 3a right): from the map state nearest the middle of the map, PROBE_STEPS noise-free
+    true steps of uniform random actions, each held PROBE_HOLD steps so the path travels.
+    Returns (states [T+1, 1, ds], actions [T, 1, du])."""
+    rng = np.random.default_rng(PROBE_SEED)
+    middle = map_states.mean(axis=0)
+    s = map_states[np.argmin(((map_states - middle) ** 2).sum(axis=1))][None]   # [1, ds]
+    states, actions = [s], []
+    u = domain.sample_actions(rng, 1)
+    for t in range(PROBE_STEPS):
+        if t % PROBE_HOLD == 0:
+            u = domain.sample_actions(rng, 1)
+        s = domain.true_step(s, u)
+        states.append(s)
+        actions.append(u)
+    return np.stack(states), np.stack(actions)
+
+
+@torch.no_grad()
+def probe_latents(model, domain, states: np.ndarray,
+                  actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(encoded [T+1, n_z], predicted [T+1, n_z]) along a true trajectory: the encoder means of
+    its observations, and the model's open-loop rollout z_{t+1} = step(z_t, u_t) from the first."""
+    obs = true_trajectory_obs(domain, states)[:, 0]                          # [T+1, C, H, W]
+    encoded = encode_observations(model, obs)
+    device = model_device(model)
+    z = torch.as_tensor(encoded[:1], dtype=torch.float32, device=device)
+    predicted = [z]
+    for u in actions:
+        z = model.step(z, torch.as_tensor(u, dtype=torch.float32, device=device))
+        predicted.append(z)
+    return encoded, torch.cat(predicted).double().cpu().numpy()
+
+
+def map_cell(model, domain) -> dict[str, np.ndarray]:
+    """What a Figure 3 cell draws, for one trained model: the encoder means of the map's lattice
+    of true states (latents [N, n_z]) and their colours ([N, 3]), and along the probe trajectory
+    the encoded latents and the model's open-loop prediction ([T+1, n_z] each)."""
+    states = map_states(domain)
+    p_states, p_actions = probe_trajectory(domain, states)
+    encoded, predicted = probe_latents(model, domain, p_states, p_actions)
+    return {"latents": encode_states(model, domain, states), "colors": map_colors(domain, states),
+            "encoded": encoded, "predicted": predicted}
+
+
 # --- the rerun command line ------------------------------------------------------------------
 def rerun_env() -> dict[str, str]:
     """The environment for the `rerun` processes this tool starts, analytics off.

@@ -3,12 +3,14 @@
     results/
       cache/<env>/...                                   datasets (bench.data)
       runs/<profile>/<env>/<model>/noise=<n>/seed=<s>/  one finished run (SPEC section 5):
-        config.yaml  metrics.json  checkpoint.pt  train_log.csv  recording.rrd  latent_map.png
+        config.yaml  metrics.json  checkpoint.pt  train_log.csv  map_cell.npz  recording.rrd
+        latent_map.png
       runs/<profile>/<env>/<model>/noise=<n>/seed=<s>.partial/   a run being made
       runs/<profile>/<env>/<model>/noise=<n>/seeds=<a>-<b>.group_checkpoint.pt
 
-A run's record (metrics.json, config.yaml, train_log.csv) is what `archive` keeps in a second
-folder of the same layout (results/reference/records/, committed): tables rebuild from it alone.
+A run's record (metrics.json, config.yaml, train_log.csv, and a learned run's map_cell.npz) is
+what `archive` keeps in a second folder of the same layout (results/reference/records/,
+committed): tables and Figure 3 rebuild from it alone.
 
 Before 2026-12-16 a run lived at `runs/<env>/<model>/noise=<n>/seed=<s>/` (no profile level,
 LEGACY). Such runs are still read where they are: tables, figures, `record` and a sweep's
@@ -25,6 +27,7 @@ import logging
 import platform
 import re
 import subprocess
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -34,6 +37,8 @@ from bench.io import atomic_write, atomic_write_json, atomic_write_text
 log = logging.getLogger(__name__)
 
 METRICS, CONFIG, CHECKPOINT, TRAIN_LOG = "metrics.json", "config.yaml", "checkpoint.pt", "train_log.csv"
+MAP_CELL = "map_cell.npz"     # a learned run's Figure 3 cell (bench.figures.map_cell), some kB
+MAP_CELL_KEYS = ("latents", "colors", "encoded", "predicted")
 PARTIAL = ".partial"
 _NOISE, _SEED = re.compile(r"noise=(.+)"), re.compile(r"seed=(\d+)")
 
@@ -171,9 +176,9 @@ def existing_run_of(cfg) -> Path:
 
 # --- the record of a run, kept -------------------------------------------------------------------
 
-# what a table, a comparison and a closing note read; metrics.json last, so that a record
-# whose copy was interrupted is not yet a finished run
-RECORD = (CONFIG, TRAIN_LOG, METRICS)
+# what a table, a comparison, Figure 3 and a closing note read; metrics.json last, so that a
+# record whose copy was interrupted is not yet a finished run
+RECORD = (CONFIG, TRAIN_LOG, MAP_CELL, METRICS)
 
 
 @dataclass
@@ -190,9 +195,10 @@ class Archived:
 
 
 def archive(results_dir: str | Path, dest: str | Path) -> Archived:
-    """Each finished run's record (config.yaml, train_log.csv, metrics.json; no checkpoint,
-    recording or map) copied from results_dir into dest, in this layout, so that dest alone
-    rebuilds the tables (rce-bench table NAME results_dir=DEST) where the run folders are gone:
+    """Each finished run's record (config.yaml, train_log.csv, map_cell.npz, metrics.json; no
+    checkpoint, recording or map image) copied from results_dir into dest, in this layout, so
+    that dest alone rebuilds the tables (rce-bench table NAME results_dir=DEST) and Figure 3
+    (rce-bench figure3 ENV results_dir=DEST) where the run folders are gone:
     results/reference/records/ is committed. A LEGACY source folder is written in the new layout."""
     src, dest = Path(results_dir).resolve(), Path(dest).resolve()
     if src == dest:
@@ -311,6 +317,52 @@ def has_config(run: str | Path) -> bool:
 
 def has_checkpoint(run: str | Path) -> bool:
     return (Path(run) / CHECKPOINT).is_file()
+
+
+def has_map_cell(run: str | Path) -> bool:
+    return (Path(run) / MAP_CELL).is_file()
+
+
+def write_map_cell(run: str | Path, cell: dict) -> None:
+    """The run's map_cell.npz: the arrays MAP_CELL_KEYS of bench.figures.map_cell."""
+    import numpy as np
+
+    arrays = {k: np.asarray(cell[k]) for k in MAP_CELL_KEYS}
+
+    def write(tmp: Path) -> None:
+        with open(tmp, "wb") as f:     # a file object: np.savez would add .npz to a path
+            np.savez_compressed(f, **arrays)
+    atomic_write(Path(run) / MAP_CELL, write)
+
+
+def read_map_cell(run: str | Path) -> dict | None:
+    """The run's map_cell.npz as {key: array}; None where there is none, ValueError naming the
+    file and what is wrong where it is unreadable or not a map cell."""
+    import numpy as np
+
+    path = Path(run) / MAP_CELL
+    if not path.is_file():
+        return None
+    try:
+        data = np.load(path, allow_pickle=False)
+        if not hasattr(data, "files"):   # a lone .npy array, not an archive of arrays
+            raise ValueError("one array, not an .npz archive")
+        with data:
+            cell = {k: data[k] for k in data.files}
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:
+        raise ValueError(f"{str(path)!r} is unreadable ({type(err).__name__}: {err}); remove it "
+                         "to make it again from the run's checkpoint") from None
+    missing = [k for k in MAP_CELL_KEYS if k not in cell]
+    if missing:
+        raise ValueError(f"{str(path)!r} is not a map cell: it lacks {', '.join(missing)} "
+                         f"(a map cell holds {', '.join(MAP_CELL_KEYS)})")
+    n = len(cell["latents"])
+    if (any(cell[k].ndim != 2 for k in MAP_CELL_KEYS) or cell["colors"].shape != (n, 3)
+            or cell["encoded"].shape != cell["predicted"].shape):
+        raise ValueError(f"{str(path)!r} is not a map cell: shapes "
+                         + ", ".join(f"{k} {cell[k].shape}" for k in MAP_CELL_KEYS)
+                         + " (latents [N, n_z], colors [N, 3], encoded and predicted [T+1, n_z])")
+    return cell
 
 
 def write_train_log(run: str | Path, text: str) -> None:

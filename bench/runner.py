@@ -31,11 +31,12 @@ from bench.evaluate import latent_means, linear_r2, prediction_losses
 from bench.io import check_writable
 from bench.models import MODELS, build_model
 from bench.parallel import train_parallel
-from bench.recording import ArtifactsFailed, record_run
-from bench.rundirs import (CheckpointError, cache_dir, checkpoint_path, differences,
+from bench.recording import ArtifactsFailed, map_cell, record_run
+from bench.rundirs import (MAP_CELL, CheckpointError, cache_dir, checkpoint_path, differences,
                            existing_run_of, group_checkpoint, has_config, identity,
                            load_checkpoint, load_config, read_metrics, run_dir, save_checkpoint,
-                           stage_dir, versions, write_config, write_metrics, write_train_log)
+                           stage_dir, versions, write_config, write_map_cell, write_metrics,
+                           write_train_log)
 from bench.stages import stage
 from bench.train import BlurCurriculum, TrainingDiverged, history_csv, train
 
@@ -333,6 +334,8 @@ def _finish(run: _Run) -> dict:
     """Recording, log and metrics into the stage, then the stage renamed to the run's path."""
     if run.cfg.record:
         _record(run)
+    if run.entry.learned and run.metrics.get("status") == "ok":
+        _write_map_cell(run)
     write_train_log(run.stage, history_csv(run.history))
     write_metrics(run.stage, run.metrics)
     if run.final.exists():
@@ -355,6 +358,17 @@ def _record(run: _Run) -> None:
         log.warning("rce-bench: warning: %s not written (%s); the run's metrics and checkpoint are "
                     "kept; make them with `rce-bench record %s`", " and ".join(err.failed),
                     "; ".join(err.failed.values()), run.final)
+
+
+def _write_map_cell(run: _Run) -> None:
+    """map_cell.npz, the run's Figure 3 cell (kept by `archive`, so the figure outlives the
+    checkpoint): like the optional files, a failure to write it never loses the run, and
+    `rce-bench figure3` makes it again from the checkpoint."""
+    try:
+        write_map_cell(run.stage, map_cell(run.model, run.domain))
+    except Exception as err:  # noqa: BLE001 - an optional file: any failure is reported
+        log.warning("rce-bench: warning: %s not written (%s); `rce-bench figure3 %s` makes it "
+                    "from the checkpoint", MAP_CELL, err, run.cfg.env.name)
 
 
 def _resume_state(stage: Path, cfg) -> dict | None:

@@ -16,13 +16,14 @@ from bench.config import derived_sizes
 from bench.data import load_or_generate
 from bench.domains import domain_of
 from bench.episodes import run_episodes
+from bench import rundirs
 from bench.figures import CELL_INCHES, DPI, FIGURE3_MODELS, figure3
 from bench.models import build_model
 from bench.policies import LatentMPCPolicy, OracleMPCPolicy
-from bench.recording import (IMAGE_STRIP, LATENT_MAP_FILE, PNG_DPI, PNG_INCHES, RECORDING_FILE,
-                             Projection, map_colors, map_states, record_run, rerun_command,
-                             rerun_env)
-from bench.replay import cmd_record, cmd_view
+from bench.recording import (IMAGE_STRIP, LATENT_MAP_FILE, PNG_DPI, PNG_INCHES, PROBE_STEPS,
+                             RECORDING_FILE, Projection, map_cell, map_colors, map_states,
+                             record_run, rerun_command, rerun_env)
+from bench.replay import cmd_record, cmd_view, load_run
 
 SMOKE = ["model=rce", "env=planar", "profile=smoke"]
 HISTORY = [{"epoch": 0, "loss": 3.0, "bce_next": 2.0, "nll_z": 1.0, "seconds": 0.1},
@@ -208,6 +209,53 @@ def test_figure3_draws_the_runs_that_exist_and_marks_the_rest_missing(finished_r
     with Image.open(out) as img:
         assert img.format == "PNG" and np.allclose(img.size, size, atol=1)
     assert figure3(root, "planar") == root / "figures" / "figure3_planar.png"
+
+
+def test_a_finished_learned_run_keeps_its_figure3_cell_as_its_checkpoint_gives_it(finished_run):
+    cell = rundirs.read_map_cell(finished_run)
+    run = load_run(finished_run)
+    again = map_cell(run.model, run.domain)
+    n = len(map_states(run.domain))
+    assert cell["latents"].shape == (n, run.model.n_z) and cell["colors"].shape == (n, 3)
+    assert cell["encoded"].shape == cell["predicted"].shape == (PROBE_STEPS + 1, run.model.n_z)
+    for key in rundirs.MAP_CELL_KEYS:
+        np.testing.assert_allclose(cell[key], again[key], rtol=1e-6, atol=1e-9)
+    assert np.isfinite(cell["latents"]).all() and len(np.unique(cell["latents"], axis=0)) > n // 2
+
+
+def test_figure3_rebuilds_from_an_archive_of_records_without_checkpoints(finished_run, tmp_path,
+                                                                           caplog):
+    root = finished_run.parents[5]
+    records = tmp_path / "records"
+    rundirs.archive(root, records)
+    kept = rundirs.run_path(records, "smoke", "planar", "rce", 0, 0)
+    assert sorted(p.name for p in kept.iterdir()) == sorted(rundirs.RECORD)   # no checkpoint
+    original = figure3(root, "planar", out=tmp_path / "original.png").read_bytes()
+    assert figure3(records, "planar", out=tmp_path / "archived.png").read_bytes() == original
+
+    # without its cell the record has nothing to draw from: the cell says "missing"
+    (kept / rundirs.MAP_CELL).unlink()
+    assert figure3(records, "planar", out=tmp_path / "bare.png").read_bytes() != original
+
+    # a run folder that has lost its cell makes it again from the checkpoint, the same cell
+    copy = tmp_path / "copy"
+    shutil.copytree(root / "runs", copy / "runs")
+    run = rundirs.run_path(copy, "smoke", "planar", "rce", 0, 0)
+    (run / rundirs.MAP_CELL).unlink()
+    assert figure3(copy, "planar", out=tmp_path / "remade.png").read_bytes() == original
+    remade, kept_cell = rundirs.read_map_cell(run), rundirs.read_map_cell(finished_run)
+    for key in rundirs.MAP_CELL_KEYS:
+        np.testing.assert_allclose(remade[key], kept_cell[key], rtol=1e-6, atol=1e-9)
+
+    # an unreadable cell is named, and the figure is still drawn (that cell marked unreadable)
+    (run / rundirs.MAP_CELL).write_bytes(b"PK\x03\x04 not a zip")
+    with pytest.raises(ValueError, match="map_cell.npz' is unreadable"):
+        rundirs.read_map_cell(run)
+    assert figure3(copy, "planar", out=tmp_path / "broken.png").read_bytes() != original
+    assert "cannot draw" in caplog.text and "map_cell.npz" in caplog.text
+    np.savez(run / rundirs.MAP_CELL, latents=np.zeros((4, 2)))
+    with pytest.raises(ValueError, match="lacks colors, encoded, predicted"):
+        rundirs.read_map_cell(run)
 
 
 def test_projection_is_the_identity_up_to_3_dims_and_pca_beyond():
