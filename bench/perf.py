@@ -39,7 +39,6 @@ from __future__ import annotations
 import itertools
 import json
 import os
-import platform
 import resource
 import socket
 import subprocess
@@ -348,7 +347,7 @@ def run(opts: dict, stream=None) -> dict:
         raise PerfError("device=cuda, but torch sees no CUDA GPU here; valid: device=cpu")
     report = {"host": socket.gethostname(), "date": date.today().isoformat(),
               "device": opts["device"], "threads": threads, "torch": torch.__version__,
-              "cpu": platform.processor() or platform.machine(), "cores": os.cpu_count(),
+              "cpu": rundirs.cpu_model(), "cores": os.cpu_count(),
               "options": {k: v for k, v in opts.items()}}
     if device.type == "cuda":
         report["gpu"] = torch.cuda.get_device_name()

@@ -424,7 +424,7 @@ def lock_hash(path: Path = LOCK_FILE) -> str:
 
 def versions() -> dict[str, str]:
     """Python, each VERSIONED distribution as installed ("not installed" where absent), the
-    lock file's hash and the checkout's git commit."""
+    lock file's hash, the checkout's git commit and the CPU's model name."""
     from importlib.metadata import PackageNotFoundError, version
 
     out = {"python": platform.python_version()}
@@ -435,7 +435,22 @@ def versions() -> dict[str, str]:
             out[name] = "not installed"
     out["requirements_lock_sha256"] = lock_hash()
     out["git"] = git_commit()
+    out["cpu"] = cpu_model()
     return out
+
+
+def cpu_model(cpuinfo: Path = Path("/proc/cpuinfo")) -> str:
+    """The CPU's model name (Linux's /proc/cpuinfo), else what platform says: floating-point
+    results and speeds differ between CPUs (the machine is not the same from one session to the
+    next), so each run and benchmark names it."""
+    try:
+        for line in cpuinfo.read_text(errors="replace").splitlines():
+            key, _, value = line.partition(":")
+            if key.strip() == "model name" and value.strip():
+                return value.strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
 
 
 def git_commit() -> str:

@@ -101,4 +101,19 @@ def test_runs_record_the_versions_of_everything_that_can_change_their_numbers():
         assert out[name] == version(name), name
     assert out["requirements_lock_sha256"] == hashlib.sha256(
         (ROOT / "requirements.lock").read_bytes()).hexdigest()
+    assert isinstance(out["cpu"], str) and out["cpu"]
     json.dumps(out)
+
+
+def test_the_cpu_model_is_read_from_cpuinfo_else_from_platform(tmp_path):
+    import platform
+
+    from bench.rundirs import cpu_model
+
+    info = tmp_path / "cpuinfo"
+    info.write_text("processor\t: 0\nvendor_id\t: AuthenticAMD\nmodel name\t: AMD EPYC 7B12\n"
+                    "\nprocessor\t: 1\nmodel name\t: AMD EPYC 7B12\n")
+    assert cpu_model(info) == "AMD EPYC 7B12"
+    info.write_text("processor\t: 0\nmodel name\t: \n")     # no name given: what platform says
+    assert cpu_model(info) == (platform.processor() or platform.machine())
+    assert cpu_model(tmp_path / "missing") == (platform.processor() or platform.machine())
