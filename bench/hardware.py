@@ -11,6 +11,7 @@ from pathlib import Path
 import torch
 
 from bench.config import ConfigError
+from bench.io import CPUINFO, cpuinfo_field
 
 CPU_BF16_FLAGS = ("amx_bf16", "avx512_bf16")   # /proc/cpuinfo flags of CPUs with bf16 units
 
@@ -19,15 +20,9 @@ class HardwareError(ConfigError):
     """The device or the precision a run asks for is not available on this machine."""
 
 
-def cpu_flags(path: Path = Path("/proc/cpuinfo")) -> set[str]:
+def cpu_flags(path: Path = CPUINFO) -> set[str]:
     """The CPU's feature flags (Linux; empty elsewhere)."""
-    try:
-        for line in path.read_text().splitlines():
-            if line.startswith("flags"):
-                return set(line.partition(":")[2].split())
-    except OSError:
-        pass
-    return set()
+    return set((cpuinfo_field("flags", path) or "").split())
 
 
 def resolve_device(name: str) -> torch.device:

@@ -79,6 +79,22 @@ def stable_hash(obj: Any) -> str:
     return hashlib.sha256(json.dumps(obj, sort_keys=True, default=str).encode()).hexdigest()
 
 
+CPUINFO = Path("/proc/cpuinfo")
+
+
+def cpuinfo_field(name: str, path: Path = CPUINFO) -> str | None:
+    """The first non-empty value of field `name` in Linux's /proc/cpuinfo ("flags", "model
+    name", ...); None where there is none or no such file (other systems)."""
+    try:
+        for line in path.read_text(errors="replace").splitlines():
+            key, _, value = line.partition(":")
+            if key.strip() == name and value.strip():
+                return value.strip()
+    except OSError:
+        pass
+    return None
+
+
 def check_writable(folder: Path) -> None:
     """Raise OSError with a clear message if `folder` cannot be created or written to."""
     folder = Path(folder)

@@ -32,12 +32,13 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from bench.config import noise_label
-from bench.io import atomic_write, atomic_write_json, atomic_write_text
+from bench.io import (CPUINFO, atomic_write, atomic_write_json, atomic_write_text,
+                      cpuinfo_field)
 
 log = logging.getLogger(__name__)
 
 METRICS, CONFIG, CHECKPOINT, TRAIN_LOG = "metrics.json", "config.yaml", "checkpoint.pt", "train_log.csv"
-MAP_CELL = "map_cell.npz"     # a learned run's Figure 3 cell (bench.figures.map_cell), some kB
+MAP_CELL = "map_cell.npz"     # a learned run's Figure 3 cell (bench.recording.map_cell), some kB
 MAP_CELL_KEYS = ("latents", "colors", "encoded", "predicted")
 PARTIAL = ".partial"
 _NOISE, _SEED = re.compile(r"noise=(.+)"), re.compile(r"seed=(\d+)")
@@ -324,7 +325,7 @@ def has_map_cell(run: str | Path) -> bool:
 
 
 def write_map_cell(run: str | Path, cell: dict) -> None:
-    """The run's map_cell.npz: the arrays MAP_CELL_KEYS of bench.figures.map_cell."""
+    """The run's map_cell.npz: the arrays MAP_CELL_KEYS of bench.recording.map_cell."""
     import numpy as np
 
     arrays = {k: np.asarray(cell[k]) for k in MAP_CELL_KEYS}
@@ -439,18 +440,11 @@ def versions() -> dict[str, str]:
     return out
 
 
-def cpu_model(cpuinfo: Path = Path("/proc/cpuinfo")) -> str:
+def cpu_model(cpuinfo: Path = CPUINFO) -> str:
     """The CPU's model name (Linux's /proc/cpuinfo), else what platform says: floating-point
     results and speeds differ between CPUs (the machine is not the same from one session to the
     next), so each run and benchmark names it."""
-    try:
-        for line in cpuinfo.read_text(errors="replace").splitlines():
-            key, _, value = line.partition(":")
-            if key.strip() == "model name" and value.strip():
-                return value.strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
+    return cpuinfo_field("model name", cpuinfo) or platform.processor() or platform.machine()
 
 
 def git_commit() -> str:

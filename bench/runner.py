@@ -363,12 +363,13 @@ def _record(run: _Run) -> None:
 def _write_map_cell(run: _Run) -> None:
     """map_cell.npz, the run's Figure 3 cell (kept by `archive`, so the figure outlives the
     checkpoint): like the optional files, a failure to write it never loses the run, and
-    `rce-bench figure3` makes it again from the checkpoint."""
+    `rce-bench figure3` makes it again from the checkpoint where it draws this run."""
     try:
         write_map_cell(run.stage, map_cell(run.model, run.domain))
     except Exception as err:  # noqa: BLE001 - an optional file: any failure is reported
         log.warning("rce-bench: warning: %s not written (%s); `rce-bench figure3 %s` makes it "
-                    "from the checkpoint", MAP_CELL, err, run.cfg.env.name)
+                    "from the checkpoint when the run is the one its cell draws", MAP_CELL, err,
+                    run.cfg.env.name)
 
 
 def _resume_state(stage: Path, cfg) -> dict | None:

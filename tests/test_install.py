@@ -108,12 +108,16 @@ def test_runs_record_the_versions_of_everything_that_can_change_their_numbers():
 def test_the_cpu_model_is_read_from_cpuinfo_else_from_platform(tmp_path):
     import platform
 
+    from bench.hardware import cpu_flags
     from bench.rundirs import cpu_model
 
     info = tmp_path / "cpuinfo"
     info.write_text("processor\t: 0\nvendor_id\t: AuthenticAMD\nmodel name\t: AMD EPYC 7B12\n"
                     "\nprocessor\t: 1\nmodel name\t: AMD EPYC 7B12\n")
     assert cpu_model(info) == "AMD EPYC 7B12"
+    info.write_text("model name\t: Intel Xeon\nflags\t\t: fpu avx2 amx_bf16\n")   # the same reader
+    assert cpu_model(info) == "Intel Xeon" and cpu_flags(info) == {"fpu", "avx2", "amx_bf16"}
+    assert cpu_flags(tmp_path / "missing") == set()
     info.write_text("processor\t: 0\nmodel name\t: \n")     # no name given: what platform says
     assert cpu_model(info) == (platform.processor() or platform.machine())
     assert cpu_model(tmp_path / "missing") == (platform.processor() or platform.machine())
