@@ -109,11 +109,23 @@ class ProfileConfig:
 
 @dataclass
 class PlanConfig:
+    """The latent planner (bench.policies.LatentMPCPolicy, bench.planning.ilqr). The latent
+    cost's Q_z and R_z by `latent_cost` (LATENT_COSTS):
+      normalised: Q_z = latent_q I / |z_start - z_goal|^2, R_z = latent_r I / |u_max|^2;
+      fixed:      Q_z = latent_q I, R_z = latent_r I (raw units; PCC-pytorch: latent_q 10 planar,
+                  50 pendulum, 100 cart-pole, latent_r 1);
+      whitened:   Q_z = latent_q C^-1 / n_z, C the covariance of the held-out split's latent
+                  means (a distance in units of the latent spread), R_z as normalised."""
     episodes: int = 1                      # planning episodes per run, batched in one iLQR call
-    latent_q: float = 1.0                  # latent cost Q_z = latent_q * I / |z_start - z_goal|^2
-    latent_r: float = 0.01                 # latent cost R_z = latent_r * I / |u_max|^2
+    latent_cost: str = "normalised"        # normalised | fixed | whitened (above)
+    latent_q: float = 1.0                  # the weight of Q_z (above)
+    latent_r: float = 0.01                 # the weight of R_z (above)
     final_weight: float = 1.0              # terminal cost = final_weight * Q_z
     jacobian: str = "model"                # model: the model's own (A, B, c); autodiff: jacrev
+    initial_guesses: int = 1               # G iLQR problems per real step, one batched call: the
+                                           # last plan (shifted) and G-1 fresh random guesses, half
+                                           # uniform, half bang-bang (PCC-pytorch's mix); the
+                                           # cheapest in the model is kept. 1: the last plan only
 
 
 @dataclass
@@ -194,6 +206,7 @@ _SCHEMAS = {c.__name__: c for c in (NetConfig, TransitionConfig, BlurConfig, Env
 DEVICES = ("cpu", "cuda", "auto")
 PRECISIONS = ("fp32", "bf16", "auto")
 JACOBIANS = ("model", "autodiff")
+LATENT_COSTS = ("normalised", "fixed", "whitened")
 BAD_CHECKPOINT = ("error", "restart")
 
 
@@ -214,6 +227,8 @@ def validate(cfg) -> None:
     _check(cfg.profile.epochs >= 0, "profile.epochs", cfg.profile.epochs, "an integer >= 0")
     _check(cfg.profile.batch_size >= 1, "profile.batch_size", cfg.profile.batch_size, "an integer >= 1")
     _check(cfg.profile.lr > 0, "profile.lr", cfg.profile.lr, "a float > 0")
+    _check(math.isfinite(cfg.profile.weight_decay) and cfg.profile.weight_decay >= 0,
+           "profile.weight_decay", cfg.profile.weight_decay, "a finite float >= 0 (0: none)")
     _check(cfg.profile.width_scale > 0, "profile.width_scale", cfg.profile.width_scale, "a float > 0")
     _check(cfg.profile.ilqr_iters >= 1, "profile.ilqr_iters", cfg.profile.ilqr_iters, "an integer >= 1")
     _check(cfg.profile.seeds >= 1, "profile.seeds", cfg.profile.seeds, "an integer >= 1")
@@ -248,6 +263,13 @@ def validate(cfg) -> None:
     _check(cfg.bad_checkpoint in BAD_CHECKPOINT, "bad_checkpoint", cfg.bad_checkpoint,
            " | ".join(BAD_CHECKPOINT))
     _check(cfg.plan.jacobian in JACOBIANS, "plan.jacobian", cfg.plan.jacobian, " | ".join(JACOBIANS))
+    _check(cfg.plan.latent_cost in LATENT_COSTS, "plan.latent_cost", cfg.plan.latent_cost,
+           " | ".join(LATENT_COSTS))
+    _check(cfg.plan.initial_guesses >= 1, "plan.initial_guesses", cfg.plan.initial_guesses,
+           "an integer >= 1 (1: the last plan only)")
+    for key in ("latent_q", "latent_r"):
+        value = cfg.plan[key]
+        _check(math.isfinite(value) and value > 0, f"plan.{key}", value, "a finite float > 0")
 
 
 @dataclass(frozen=True)

@@ -95,10 +95,14 @@ def generate(domain: Domain, n: int, seed: int, steps: int = 1) -> dict[str, np.
     rng = np.random.default_rng(seed)
     if domain.n_frames == 2:
         s_prev = domain.sample_states(rng, n)                           # [n, ds]
-        s = domain.step(s_prev, domain.sample_actions(rng, n), rng)
+        s = domain.step(s_prev, domain.data_actions(rng, s_prev), rng)
     else:
         s_prev, s = None, domain.sample_states(rng, n)
-    u = domain.sample_actions(rng, n)                                   # [n, du]
+    u = domain.data_actions(rng, s)                                     # [n, du]
+    rejected = domain.rejected_moves(s, u)
+    if rejected is not None:
+        log.info("%s data: %d of %d moves rejected (%.1f%%; the agent stays)", domain.name,
+                 int(rejected.sum()), n, 100.0 * rejected.mean())
     s_next = domain.step(s, u, rng)
     x = np.empty((n, *domain.obs_shape), np.uint8)
     x_next = np.empty_like(x)
@@ -132,7 +136,7 @@ def _more_steps(domain: Domain, rng: np.random.Generator, s_next: np.ndarray,
     now = s_next
     older = _render_all(domain, now) if domain.n_frames == 2 else None
     for k in range(more):
-        u_more[:, k] = domain.sample_actions(rng, n)
+        u_more[:, k] = domain.data_actions(rng, now)
         now = domain.step(now, u_more[:, k], rng)
         newest = _render_all(domain, now)
         if older is None:                                   # one frame per observation

@@ -34,13 +34,15 @@ class _MPCPolicy:
     """Receding-horizon iLQR (paper section 3.4) in some space: the latent or the true state."""
 
     def __init__(self, domain: Domain, dynamics: _Dynamics, horizon: int, iters: int,
-                 generator: torch.Generator, dtype=torch.float32, device=torch.device("cpu")):
+                 generator: torch.Generator, dtype=torch.float32, device=torch.device("cpu"),
+                 guesses: int = 1):
         self.domain = domain
         self.dtype, self.device = dtype, device
         self.u_low = torch.as_tensor(domain.action_low, dtype=dtype, device=device)
         self.u_high = torch.as_tensor(domain.action_high, dtype=dtype, device=device)
         self.planner = RecedingHorizonPlanner(dynamics, horizon=horizon, u_low=self.u_low,
-                                              u_high=self.u_high, iters=iters, generator=generator)
+                                              u_high=self.u_high, iters=iters, generator=generator,
+                                              guesses=guesses)
         self.trace: dict[str, list[np.ndarray]] = {"state": [], "plan": []}
 
     def _t(self, a) -> torch.Tensor:
@@ -65,15 +67,22 @@ class _MPCPolicy:
 class LatentMPCPolicy(_MPCPolicy):
     """Plan in the model's latent space with its own local linearization (A, B, c).
 
-    Latent cost: sum (z - z_goal)^T Q_z (z - z_goal) + u^T R_z u with
-    Q_z = latent_q * I / |z_start - z_goal|^2 (invariant to the latent's arbitrary scale) and
-    R_z = latent_r * I / |u_max|^2 (invariant to the action units).
+    Latent cost: sum (z - z_goal)^T Q_z (z - z_goal) + u^T R_z u, by plan.latent_cost:
+    normalised: Q_z = latent_q * I / |z_start - z_goal|^2 (invariant to the latent's arbitrary
+    scale), R_z = latent_r * I / |u_max|^2 (invariant to the action units); fixed: latent_q * I
+    and latent_r * I in raw units (PCC-pytorch's); whitened: Q_z = latent_q * C^-1 / n_z with C
+    [n_z, n_z] the covariance of the latent means of a data split (`latent_cov`), R_z as
+    normalised.
     """
 
     def __init__(self, domain: Domain, model: LatentModel, plan_cfg, horizon: int, iters: int,
-                 generator: torch.Generator, device: torch.device):
+                 generator: torch.Generator, device: torch.device, latent_cov=None):
         self.model = model
         self.plan_cfg = plan_cfg
+        self.latent_cov = latent_cov
+        if plan_cfg.latent_cost == "whitened" and latent_cov is None:
+            raise ValueError("plan.latent_cost=whitened needs the latent means' covariance "
+                             "(latent_cov): this caller does not give it")
         if plan_cfg.jacobian == "autodiff":
             from bench.planning.ilqr import autodiff_linearization
 
@@ -81,7 +90,7 @@ class LatentMPCPolicy(_MPCPolicy):
         else:
             linearize = model.linearize
         super().__init__(domain, _Dynamics(model.step, linearize), horizon, iters, generator,
-                         device=device)
+                         device=device, guesses=int(plan_cfg.initial_guesses))
 
     @torch.inference_mode()
     def _encode(self, obs: np.ndarray) -> torch.Tensor:
@@ -90,12 +99,22 @@ class LatentMPCPolicy(_MPCPolicy):
     def latent_cost(self, z0: torch.Tensor, zg: torch.Tensor) -> QuadraticCost:
         """The episodes' latent cost from their start and goal encodings z0, zg [B, n_z]."""
         n_z, n_u = z0.shape[1], self.u_low.shape[0]
-        scale = ((z0 - zg) ** 2).sum(-1).clamp_min(1e-6)                  # [B]
+        cfg = self.plan_cfg
         eye_z = torch.eye(n_z, dtype=self.dtype, device=self.device)
-        Q = self.plan_cfg.latent_q * eye_z / scale[:, None, None]         # [B, n_z, n_z]
+        eye_u = torch.eye(n_u, dtype=self.dtype, device=self.device)
         u_max2 = float((torch.maximum(self.u_low.abs(), self.u_high.abs()) ** 2).sum())
-        R = self.plan_cfg.latent_r / u_max2 * torch.eye(n_u, dtype=self.dtype, device=self.device)
-        return QuadraticCost(Q=Q, R=R, goal=zg, Q_final=self.plan_cfg.final_weight * Q)
+        if cfg.latent_cost == "fixed":
+            Q, R = cfg.latent_q * eye_z, cfg.latent_r * eye_u
+        elif cfg.latent_cost == "whitened":
+            C = torch.as_tensor(self.latent_cov, dtype=torch.float64)
+            C = C + 1e-9 * float(torch.diagonal(C).mean()) * torch.eye(n_z, dtype=torch.float64)
+            Q = (cfg.latent_q / n_z * torch.linalg.inv(C)).to(self.dtype).to(self.device)
+            Q, R = 0.5 * (Q + Q.T), cfg.latent_r / u_max2 * eye_u
+        else:
+            scale = ((z0 - zg) ** 2).sum(-1).clamp_min(1e-6)              # [B]
+            Q = cfg.latent_q * eye_z / scale[:, None, None]               # [B, n_z, n_z]
+            R = cfg.latent_r / u_max2 * eye_u
+        return QuadraticCost(Q=Q, R=R, goal=zg, Q_final=cfg.final_weight * Q)
 
     def reset(self, obs, s, goal_obs, goal) -> None:
         z0 = self._encode(obs)                                            # [B, n_z]
@@ -110,7 +129,7 @@ class OracleMPCPolicy(_MPCPolicy):
     with the true planning cost Q, R: the reference every table's rows are compared with."""
 
     def __init__(self, domain: Domain, model, plan_cfg, horizon: int, iters: int,
-                 generator: torch.Generator, device: torch.device):
+                 generator: torch.Generator, device: torch.device, latent_cov=None):
         dtype = torch.float64
 
         def step(x, u):
@@ -121,7 +140,8 @@ class OracleMPCPolicy(_MPCPolicy):
             return tuple(torch.as_tensor(a, dtype=dtype) for a in (A, B, c))
 
         self.plan_cfg = plan_cfg
-        super().__init__(domain, _Dynamics(step, linearize), horizon, iters, generator, dtype=dtype)
+        super().__init__(domain, _Dynamics(step, linearize), horizon, iters, generator, dtype=dtype,
+                         guesses=int(plan_cfg.initial_guesses))
 
     def reset(self, obs, s, goal_obs, goal) -> None:
         Q, R = self._t(self.domain.cost_Q), self._t(self.domain.cost_R)
@@ -136,7 +156,7 @@ class RandomPolicy:
     """Uniform random actions in the box: the lower bound."""
 
     def __init__(self, domain: Domain, model, plan_cfg, horizon: int, iters: int,
-                 generator: torch.Generator, device: torch.device):
+                 generator: torch.Generator, device: torch.device, latent_cov=None):
         self.domain = domain
         self.rng = np.random.default_rng(int(torch.randint(0, 2**31 - 1, (1,), generator=generator)))
         self.trace: dict[str, list[np.ndarray]] = {"state": [], "plan": []}

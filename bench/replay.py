@@ -119,9 +119,12 @@ def planning_generator(run: LoadedRun) -> torch.Generator:
 def replan(run: LoadedRun, generator: torch.Generator):
     """The run's planning episode again, exactly as the runner made it: (EpisodeResult, trace)."""
     from bench.episodes import plan_episode
+    from bench.evaluate import planning_inputs
 
+    inputs = ({} if run.model is None or run.cfg.plan.latent_cost != "whitened"
+              else planning_inputs(run.cfg, run.model, held_out_set(run), run.device))
     return plan_episode(run.cfg, run.domain, MODELS.get(run.cfg.model.name), run.model,
-                        generator, run.device)
+                        generator, run.device, **inputs)
 
 
 def split_set(run: LoadedRun, split: str):

@@ -27,7 +27,7 @@ from bench.domains import build_domain, domain_of
 from bench.eigenmap import eigenmap, fit_encoder_to
 from bench.episodes import plan_episode
 from bench.hardware import HardwareError, resolve_device, resolve_precision
-from bench.evaluate import latent_means, linear_r2, prediction_losses
+from bench.evaluate import latent_means, linear_r2, planning_inputs, prediction_losses
 from bench.io import check_writable
 from bench.models import MODELS, build_model
 from bench.parallel import train_parallel
@@ -319,8 +319,9 @@ def _evaluate(run: _Run, result) -> None:
 
 
 def _plan_run(run: _Run) -> None:
-    plan_metrics, run.episode, run.trace = _plan(run.cfg, run.domain, run.entry, run.model,
-                                                 run.sizes, run.generator, run.device)
+    plan_metrics, run.episode, run.trace = _plan(
+        run.cfg, run.domain, run.entry, run.model, run.sizes, run.generator, run.device,
+        planning_inputs(run.cfg, run.model, run.test_set, run.device))
     run.metrics.update(plan_metrics)
 
 
@@ -390,7 +391,7 @@ def _resume_state(stage: Path, cfg) -> dict | None:
     return state if state.get("epoch", 0) <= cfg.profile.epochs else None
 
 
-def _plan(cfg, domain, entry, model, sizes, generator, device):
+def _plan(cfg, domain, entry, model, sizes, generator, device, inputs=None):
     """The planning episodes on the run's (noisy) system, and again on the noise-free one
     (success_clean, plan_loss_clean: SPEC section 4), from the same start, goal and planner
     state; at noise 0 the two are the same episodes."""
@@ -400,12 +401,14 @@ def _plan(cfg, domain, entry, model, sizes, generator, device):
     noisy = domain.noise > 0
     with tqdm(total=sizes.T * (2 if noisy else 1), desc="plan", unit="step",
               disable=None if cfg.progress else True, leave=False) as bar:
-        ep, trace = plan_episode(cfg, domain, entry, model, generator, device, progress=bar)
+        inputs = inputs or {}
+        ep, trace = plan_episode(cfg, domain, entry, model, generator, device, progress=bar,
+                                 **inputs)
         clean = ep
         if noisy:
             clean_domain = build_domain(cfg.env.name, dict(domain.params), 0.0)
             clean, _ = plan_episode(cfg, clean_domain, entry, model, clean_generator, device,
-                                    progress=bar)
+                                    progress=bar, **inputs)
     per_episode = {"plan_loss": ep.plan_loss, "success": ep.success, "reached": ep.reached,
                    "final_goal_error": ep.final_error, "success_strict": ep.success_strict,
                    "time_in_goal": ep.time_in_goal, "success_clean": clean.success,

@@ -477,3 +477,62 @@ def test_a_model_that_blows_up_never_yields_non_finite_controls():
     same = ilqr(x0, torch.zeros(H, B, m, dtype=F64), (step, linearize), cost, -torch.ones(m),
                 torch.ones(m), iters=5)
     torch.testing.assert_close(same.u, reference.u, rtol=0, atol=0)
+
+
+def _swing_up_planner(guesses, seed=3):
+    """A damped pendulum from rest at the bottom towards the top with torque |u| <= 0.5: too
+    weak to lift directly, so iLQR's answer depends on its initial guess (non-convex)."""
+    step = pendulum_step
+    return RecedingHorizonPlanner((step, autodiff_linearization(step)), horizon=25, u_low=[-0.5],
+                                  u_high=[0.5], iters=3, generator=torch.Generator().manual_seed(seed),
+                                  Q=torch.diag(torch.tensor([1.0, 0.1], dtype=F64)),
+                                  R=0.01 * torch.eye(1, dtype=F64), guesses=guesses)
+
+
+def test_initial_guesses_keep_the_cheapest_of_the_guesses_solved_alone():
+    """plan.initial_guesses G: each act solves the current plan and G-1 fresh guesses (uniform,
+    then bang-bang) in one batched call and keeps, per episode, the plan of least cost; the same
+    G problems solved one at a time give the same costs and the kept one is their minimum."""
+    B, G = 3, 4
+    x0 = torch.tensor([[0.0, 0.0], [0.3, 0.0], [-0.2, 0.1]], dtype=F64)
+    goal = torch.tensor([[math.pi, 0.0]], dtype=F64).expand(B, 2)
+    planner = _swing_up_planner(G)
+    planner.reset(x0, goal)
+    u_plan = planner._u_plan.clone()
+    twin = _swing_up_planner(G)                      # the same generator state: the same draws
+    twin.generator.set_state(planner.generator.get_state())
+    twin.u_low, twin.u_high = planner.u_low, planner.u_high
+    u_fresh, _ = twin._fresh_guesses(x0)
+    planner.act(x0)
+    bang = u_fresh[:, (G // 2 - 1) * B:]             # ceil(G/2)-1 = 1 uniform, then 2 bang-bang
+    assert bool(((bang == -0.5) | (bang == 0.5)).all()) and u_fresh.shape == (25, (G - 1) * B, 1)
+    guesses = [u_plan] + list(u_fresh.split(B, dim=1))
+    alone = torch.stack([
+        torch.stack([ilqr(x0[b:b + 1], g[:, b:b + 1], (pendulum_step, autodiff_linearization(
+            pendulum_step)), QuadraticCost(planner.cost.Q, planner.cost.R, goal[b:b + 1]),
+            [-0.5], [0.5], iters=3).cost[0] for b in range(B)]) for g in guesses])   # [G, B]
+    torch.testing.assert_close(planner.last_result.cost, alone.min(0).values, rtol=1e-9, atol=1e-12)
+    assert planner.last_result.u.shape == (25, B, 1) and planner.last_result.K.shape == (25, B, 1, 2)
+
+
+def test_one_guess_draws_nothing_more_and_more_guesses_never_cost_more_at_the_first_step():
+    x0, goal = torch.zeros(4, 2, dtype=F64), torch.tensor([[math.pi, 0.0]], dtype=F64).expand(4, 2)
+    one, six = _swing_up_planner(1), _swing_up_planner(6)
+    for p in (one, six):
+        p.reset(x0, goal)
+    state = one.generator.get_state()
+    one.act(x0)
+    six.act(x0)
+    # G = 1 draws only the one appended action of the shift; G = 6 draws its guesses as well
+    assert one.generator.get_state().equal(_after_draws(state, 1 * 4)) and not \
+        six.generator.get_state().equal(one.generator.get_state())
+    assert bool((six.last_result.cost <= one.last_result.cost * (1 + 1e-9)).all())
+    with pytest.raises(ValueError, match="guesses must be >= 1"):
+        _swing_up_planner(0)
+
+
+def _after_draws(state, n):
+    g = torch.Generator()
+    g.set_state(state)
+    torch.rand(n, generator=g, dtype=F64)
+    return g.get_state()

@@ -69,6 +69,16 @@ class Domain(abc.ABC):
     def sample_actions(self, rng: np.random.Generator, n: int) -> np.ndarray:
         return rng.uniform(self.action_low, self.action_high, size=(n, self.action_dim))
 
+    def data_actions(self, rng: np.random.Generator, s: np.ndarray) -> np.ndarray:
+        """The actions [n, du] of the training data from states s [n, ds] (bench.data.generate):
+        uniform in the box by default (the same draws as `sample_actions`)."""
+        return self.sample_actions(rng, len(s))
+
+    def rejected_moves(self, s: np.ndarray, u: np.ndarray) -> np.ndarray | None:
+        """Boolean [n]: which moves u from s the dynamics reject (the state stays), for the data
+        generator's report; None for a domain without rejected moves."""
+        return None
+
     @abc.abstractmethod
     def step(self, s: np.ndarray, u: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """True one-control-step dynamics with process noise N(0, (noise*unit)^2)."""

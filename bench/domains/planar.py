@@ -42,7 +42,15 @@ DEFAULT_PARAMS: dict[str, Any] = {
     "cost_q": 0.01,                       # Q = cost_q I: cost 1 per (10 px)^2 of goal distance
     "cost_r": 0.01,                       # R = cost_r I
     "episode_steps": 40,                  # dm_env time limit, control steps
+    "data_actions": "uniform",            # training data: uniform | valid (DATA_ACTIONS)
 }
+
+# How the training data's actions are drawn (env.physics.data_actions):
+# - uniform (default): uniform in the box; at the 40x40 arena about 11% of the moves are rejected
+#   (the agent stays: x_{t+1} = x_t for a nonzero u);
+# - valid: each action is drawn again until its move is valid (PCC-pytorch's random_step; it also
+#   asks that the rounded pixel displacement match u, which we do not), so no pair is a rejection.
+DATA_ACTIONS = ("uniform", "valid")
 
 # How a state is tested (SPEC section 2, "Planar collision rule", decided 2026-12-16):
 # - centre_box (default): the collision box of half side collision_half (1.5 px: 3x3) around the
@@ -79,6 +87,9 @@ def planar_params(params: dict) -> dict:
         raise ValueError(f"planar obstacle_collision_radius must be null (the drawn radius) or a "
                          f"float >= 0 px (0: passable), got {core!r}")
     out["obstacle_collision_radius"] = float(out["obstacle_radius"] if core is None else core)
+    if out["data_actions"] not in DATA_ACTIONS:
+        raise ValueError(f"planar data_actions must be one of {', '.join(DATA_ACTIONS)}, got "
+                         f"{out['data_actions']!r}")
     return out
 
 
@@ -399,6 +410,28 @@ class Planar(Domain):
         unit_noise = None if rng is None else rng.standard_normal(size=s.shape)  # [n, 2]
         s_next, _ = _move(self.geometry, s, u, unit_noise, self.noise, self.action_limit)
         return s_next
+
+    def rejected_moves(self, s: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Boolean [n]: the move s + clip(u) is invalid, so the dynamics keep s (the noise-free
+        part of `step`; under the disc rule the noise can reject a valid move too)."""
+        s = np.asarray(s, dtype=np.float64).reshape(-1, 2)
+        u = np.clip(np.asarray(u, dtype=np.float64).reshape(-1, 2), -self.action_limit,
+                    self.action_limit)
+        return ~self.geometry.valid(s + u)
+
+    def data_actions(self, rng: np.random.Generator, s: np.ndarray) -> np.ndarray:
+        """Training actions [n, 2] from s [n, 2]: uniform, or (data_actions valid) each drawn
+        again until its move is valid. A state with no valid move in 1000 draws is an error."""
+        u = self.sample_actions(rng, len(s))
+        if self.params["data_actions"] == "uniform":
+            return u
+        for _ in range(1000):
+            bad = np.flatnonzero(self.rejected_moves(s, u))
+            if bad.size == 0:
+                return u
+            u[bad] = self.sample_actions(rng, bad.size)
+        raise RuntimeError(f"planar data_actions=valid: no valid move from {s[bad[:3]].tolist()} "
+                           "in 1000 draws")
 
     def render(self, s: np.ndarray, *, show_agent: bool = True,
                show_obstacles: bool = True) -> np.ndarray:

@@ -521,6 +521,13 @@ class RecedingHorizonPlanner:
     values passed to `reset` override those from construction. `ilqr_options` are forwarded to
     `ilqr` (alphas, mu_init, tol, ...). After `act`, `last_result` / `planned_states` /
     `planned_actions` hold the iLQR plan just computed (before the shift), for plotting.
+
+    `guesses` G > 1 (PCC-pytorch's several initial trajectories): each `act` solves G problems
+    per episode in the same batched iLQR call, the current plan (warm-started as above) and G-1
+    fresh random guesses, the first ceil(G/2)-1 of them uniform in the box and the rest
+    bang-bang (each action component at a random bound); the plan of lowest cost in the model
+    is kept and the rest discarded (PCC draws its guesses afresh every step likewise). G = 1
+    draws nothing extra: the planner of before, bit for bit.
     """
 
     def __init__(self, dynamics: Union[Dynamics, tuple[StepFn, LinearizeFn]], horizon: int,
@@ -528,9 +535,13 @@ class RecedingHorizonPlanner:
                  *, generator: torch.Generator, iters: int = 3,
                  Q: Optional[Tensor] = None, R: Optional[Tensor] = None,
                  Q_final: Optional[Tensor] = None, goal: Optional[Tensor] = None,
-                 ilqr_options: Optional[dict[str, Any]] = None, warm_start: str = "feedback"):
+                 ilqr_options: Optional[dict[str, Any]] = None, warm_start: str = "feedback",
+                 guesses: int = 1):
         if horizon < 1:
             raise ValueError(f"horizon must be >= 1, got {horizon}")
+        if guesses < 1:
+            raise ValueError(f"guesses must be >= 1, got {guesses}")
+        self.guesses = int(guesses)
         self.dynamics = as_dynamics(dynamics)
         self.horizon = int(horizon)
         self.u_low = torch.as_tensor(u_low).reshape(-1)            # [m]
@@ -558,6 +569,24 @@ class RecedingHorizonPlanner:
                        dtype=self.u_low.dtype)
         r = r.to(self.u_low.device)
         return self.u_low + r * (self.u_high - self.u_low)
+
+    def _bang_bang_actions(self, steps: int, batch: int) -> Tensor:
+        """Actions [steps, B, m] with each component at u_low or u_high, each with probability 1/2."""
+        m = self.u_low.numel()
+        r = torch.rand(steps, batch, m, generator=self.generator, device=self.generator.device,
+                       dtype=self.u_low.dtype).to(self.u_low.device)
+        return torch.where(r < 0.5, self.u_low, self.u_high)
+
+    def _fresh_guesses(self, x: Tensor) -> tuple[Tensor, Tensor]:
+        """The G-1 fresh guesses from x [B, n]: controls [H, (G-1) B, m] (guess-major: guess j
+        of episode b at j B + b) and their rollouts [H+1, (G-1) B, n]."""
+        batch = x.shape[0]
+        uniform = -(-self.guesses // 2) - 1                 # ceil(G/2) - 1 uniform, then bang-bang
+        parts = [self._random_actions(self.horizon, batch) for _ in range(uniform)]
+        parts += [self._bang_bang_actions(self.horizon, batch)
+                  for _ in range(self.guesses - 1 - uniform)]
+        u = torch.cat(parts, dim=1)
+        return u, rollout(self.dynamics.step, x.repeat(self.guesses - 1, 1), u)
 
     @torch.no_grad()
     def reset(self, x0: Tensor, goal: Optional[Tensor] = None, *, Q: Optional[Tensor] = None,
@@ -593,16 +622,43 @@ class RecedingHorizonPlanner:
                 self._K_plan, torch.zeros(1, dtype=x.dtype, device=x.device), self.u_low,
                 self.u_high)
             u_init, x_init = u_cl[:, 0], x_cl[:, 0]
-        result = ilqr(x, u_init, self.dynamics, self.cost, self.u_low, self.u_high,
-                      iters=self.iters, x_init=x_init, **self.ilqr_options)
+        batch = x.shape[0]
+        if self.guesses == 1:
+            result = ilqr(x, u_init, self.dynamics, self.cost, self.u_low, self.u_high,
+                          iters=self.iters, x_init=x_init, **self.ilqr_options)
+        else:
+            result = self._best_of_guesses(x, u_init, x_init)
         self.last_result = result
         self._x_plan = result.x
-        batch = x.shape[0]
         self._u_plan = torch.cat([result.u[1:], self._random_actions(1, batch)])
         if self.warm_start == "feedback" and result.K is not None and self.horizon > 1:
             self._K_plan = torch.cat([result.K[1:], torch.zeros_like(result.K[:1])])
             self._x_ref = torch.cat([result.x[1:], result.x[-1:]])
         return result.u[0]
+
+    def _best_of_guesses(self, x: Tensor, u_init: Tensor, x_init: Optional[Tensor]) -> ILQRResult:
+        """iLQR on the current plan and the G-1 fresh guesses in one batched call; per episode
+        the result of the guess whose plan costs least in the model."""
+        batch, G = x.shape[0], self.guesses
+        u_fresh, x_fresh = self._fresh_guesses(x)
+        u_init = _clamp_box(u_init.to(x), self.u_low, self.u_high)
+        if x_init is None:
+            x_init = rollout(self.dynamics.step, x, u_init)
+        result = ilqr(x.repeat(G, 1), torch.cat([u_init, u_fresh], 1), self.dynamics,
+                      self._cost_for_guesses(), self.u_low, self.u_high, iters=self.iters,
+                      x_init=torch.cat([x_init, x_fresh], 1), **self.ilqr_options)
+        pick = result.cost.reshape(G, batch).argmin(0) * batch + torch.arange(batch, device=x.device)
+        return ILQRResult(
+            x=result.x[:, pick], u=result.u[:, pick], cost=result.cost[pick],
+            cost_history=result.cost_history[:, pick], accepted=result.accepted[:, pick],
+            alpha=result.alpha[:, pick], mu=result.mu[pick], converged=result.converged[pick],
+            iterations=result.iterations, K=None if result.K is None else result.K[:, pick])
+
+    def _cost_for_guesses(self) -> QuadraticCost:
+        """The episodes' cost repeated for the G guesses (guess-major, as `_fresh_guesses`)."""
+        G, c = self.guesses, self.cost
+        rep = lambda M: None if M is None else (M.repeat(G, 1, 1) if M.dim() == 3 else M)  # noqa: E731
+        return QuadraticCost(rep(c.Q), rep(c.R), c.goal.repeat(G, 1), rep(c.Q_final))
 
     @property
     def planned_states(self) -> Optional[Tensor]:

@@ -1,0 +1,84 @@
+"""The protocol options of the models-that-control investigation (docs/findings/models_that_control.md):
+planar training data without rejected moves, and the planner's latent cost."""
+import numpy as np
+import pytest
+import torch
+
+from bench.cli import compose
+from bench.data import generate, load_or_generate
+from bench.domains import domain_of
+from bench.domains.planar import Planar
+from bench.evaluate import latent_means, planning_inputs
+from bench.models import build_model
+from bench.policies import LatentMPCPolicy
+
+SMOKE = ["model=rce", "env=planar", "profile=smoke"]
+
+
+def test_valid_data_actions_leave_no_rejected_move_and_uniform_is_unchanged():
+    uniform, valid = Planar({}, 0.0), Planar({"data_actions": "valid"}, 0.0)
+    a = generate(uniform, 400, seed=5)
+    rejected = uniform.rejected_moves(a["s"], a["u"])
+    assert 0.03 < rejected.mean() < 0.25                     # ~11% of uniform moves are rejected
+    np.testing.assert_array_equal(a["s_next"][rejected], a["s"][rejected])   # noise 0: stays
+    # uniform: the draws of sample_actions, exactly (the data of before)
+    rng = np.random.default_rng(5)
+    s = uniform.sample_states(rng, 400)
+    np.testing.assert_array_equal(a["u"], uniform.sample_actions(rng, 400).astype(np.float32))
+    np.testing.assert_array_equal(a["s"], s)
+    b = generate(valid, 400, seed=5)
+    assert not valid.rejected_moves(b["s"], b["u"]).any()
+    assert (np.abs(b["s_next"] - b["s"]).sum(1) > 0).all()   # every pair moves
+    assert np.abs(b["u"]).max() <= 3.0 and np.abs(b["u"]).max() > 2.5    # still the whole box
+    with pytest.raises(ValueError, match="data_actions must be one of uniform, valid, got 'all'"):
+        Planar({"data_actions": "all"}, 0.0)
+
+
+@pytest.fixture(scope="module")
+def smoke_model():
+    cfg = compose(SMOKE)
+    domain = domain_of(cfg, 0.0)
+    torch.manual_seed(0)
+    return cfg, domain, build_model(cfg, domain, torch.device("cpu")).eval()
+
+
+def _policy(cfg, domain, model, **inputs):
+    return LatentMPCPolicy(domain, model, cfg.plan, 5, 1, torch.Generator().manual_seed(0),
+                           torch.device("cpu"), **inputs)
+
+
+def test_latent_costs(smoke_model):
+    cfg, domain, model = smoke_model
+    z0, zg = torch.tensor([[0.0, 0.0], [1.0, 0.0]]), torch.tensor([[3.0, 4.0], [1.0, 2.0]])
+    normalised = _policy(cfg, domain, model).latent_cost(z0, zg)
+    torch.testing.assert_close(normalised.Q, torch.stack([torch.eye(2) / 25, torch.eye(2) / 4]))
+    torch.testing.assert_close(normalised.R, 0.01 / 18 * torch.eye(2))     # |u_max|^2 = 3^2 + 3^2
+    cfg.plan.latent_cost, cfg.plan.latent_q, cfg.plan.latent_r = "fixed", 10.0, 1.0
+    try:
+        fixed = _policy(cfg, domain, model).latent_cost(z0, zg)
+        torch.testing.assert_close(fixed.Q, 10 * torch.eye(2))
+        torch.testing.assert_close(fixed.R, torch.eye(2))
+        torch.testing.assert_close(fixed.Q_final, fixed.Q)
+        cfg.plan.latent_cost, cfg.plan.latent_q = "whitened", 2.0
+        with pytest.raises(ValueError, match="whitened needs the latent means' covariance"):
+            _policy(cfg, domain, model)
+        C = torch.tensor([[4.0, 1.0], [1.0, 2.0]], dtype=torch.float64)
+        whitened = _policy(cfg, domain, model, latent_cov=C).latent_cost(z0, zg)
+        torch.testing.assert_close(whitened.Q.double(), torch.linalg.inv(C), rtol=1e-5, atol=1e-6)
+        torch.testing.assert_close(whitened.R, 1.0 / 18 * torch.eye(2))
+    finally:
+        cfg.plan.latent_cost, cfg.plan.latent_q, cfg.plan.latent_r = "normalised", 1.0, 0.01
+
+
+def test_planning_inputs_give_the_latent_means_covariance_only_when_whitened(smoke_model):
+    cfg, domain, model = smoke_model
+    data = load_or_generate(domain, 64, 0, "test", None)
+    assert planning_inputs(cfg, model, data, torch.device("cpu")) == {}
+    cfg.plan.latent_cost = "whitened"
+    try:
+        cov = planning_inputs(cfg, model, data, torch.device("cpu"))["latent_cov"]
+    finally:
+        cfg.plan.latent_cost = "normalised"
+    z = latent_means(model, data, torch.device("cpu")).double().numpy()
+    np.testing.assert_allclose(cov.numpy(), np.cov(z.T), rtol=1e-10)
+    assert planning_inputs(cfg, None, data, torch.device("cpu")) == {}
