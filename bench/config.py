@@ -77,7 +77,7 @@ class EnvConfig:
     blur: BlurConfig = field(default_factory=BlurConfig)        # training-image curriculum
     eigenmap_epochs: int = 0               # encoder started on the data's eigenmap (bench/eigenmap.py); 0: off
     eigenmap_graph: str = "overlap"        # its graph: overlap (shared moving pixels) | knn (pixel-space neighbours)
-    eigenmap_neighbours: int = 15          # knn: k (pendulum quick: README, "Pendulum")
+    eigenmap_neighbours: int = 15          # knn: k (pendulum quick: docs/findings/pendulum.md)
     rollout_steps: int = 1                 # K > 1: training samples go on for K steps and the loss adds the
                                            # K-1-step open-loop term (rce.latent.LatentModel.rollout_nll; not in the paper); 1: off
     rollout_weight: float = 1.0            # its weight (per step, beside the model's own loss)
@@ -98,6 +98,9 @@ class ProfileConfig:
     batch_size: int = 128
     lr: float = 5e-4
     weight_decay: float = 0.0
+    warmup_epochs: int = 0                 # the first N epochs train the reconstruction alone
+                                           # (PCC-pytorch's planar warm-up; rce.latent.LatentModel.loss)
+    prior_kl: float = 0.0                  # + this x KL(q(z|x_t) || N(0, I)) in both models' loss (PCC: ~0.01)
     width_scale: float = 1.0               # hidden-layer widths x this (smoke: tiny nets)
     n_train: Optional[int] = None          # None: the env's (paper) count
     n_test: Optional[int] = None           # None: the env's
@@ -229,6 +232,10 @@ def validate(cfg) -> None:
     _check(cfg.profile.lr > 0, "profile.lr", cfg.profile.lr, "a float > 0")
     _check(math.isfinite(cfg.profile.weight_decay) and cfg.profile.weight_decay >= 0,
            "profile.weight_decay", cfg.profile.weight_decay, "a finite float >= 0 (0: none)")
+    _check(cfg.profile.warmup_epochs >= 0, "profile.warmup_epochs", cfg.profile.warmup_epochs,
+           "an integer >= 0 (0: off)")
+    _check(math.isfinite(cfg.profile.prior_kl) and cfg.profile.prior_kl >= 0, "profile.prior_kl",
+           cfg.profile.prior_kl, "a finite float >= 0 (0: off)")
     _check(cfg.profile.width_scale > 0, "profile.width_scale", cfg.profile.width_scale, "a float > 0")
     _check(cfg.profile.ilqr_iters >= 1, "profile.ilqr_iters", cfg.profile.ilqr_iters, "an integer >= 1")
     _check(cfg.profile.seeds >= 1, "profile.seeds", cfg.profile.seeds, "an integer >= 1")

@@ -68,6 +68,8 @@ def build_model(cfg, domain: Domain, device: torch.device) -> LatentModel | None
         model = entry.build(cfg, domain)
     except TypeError as err:  # an unknown or missing keyword in model.params
         raise ValueError(f"model.params for {cfg.model.name!r} do not fit its constructor: {err}") from None
+    model.warmup_epochs = int(cfg.profile.warmup_epochs)   # the same recipe for every model
+    model.prior_kl_weight = float(cfg.profile.prior_kl)
     if int(cfg.env.rollout_steps) > 1:    # the same rollout term for every model (rce.latent)
         model.rollout_weight = float(cfg.env.rollout_weight)
         model.rollout_targets = str(cfg.env.rollout_targets)

@@ -67,7 +67,7 @@ class SeedStack:
                                   weight_decay=weight_decay, device=device)
 
     def begin_epoch(self, epoch: int, n_epochs: int) -> None:
-        self.base.model.begin_epoch(epoch, n_epochs)
+        self.base.model.start_epoch(epoch, n_epochs)
 
     def step(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict[str, Tensor]]:
         """One Adam step of every seed on its batch (tensors [S, B, ...]): loss [S], terms [S]."""

@@ -35,7 +35,7 @@ class BlurCurriculum:
     """Coarse-to-fine training images: x and x_next (and x_more) blurred by a Gaussian of `sigma` px at the
     first epoch, the blur shrinking linearly to none (sharp images) at epoch `epochs`.
 
-    Why (planar; README, Design notes): the agent is 4 lit pixels, so an MLP encoder starts as
+    Why (planar; docs/design.md, Blur curriculum): the agent is 4 lit pixels, so an MLP encoder starts as
     a random lookup table of positions, and maps learned from it fold (latent_r2 0.1-0.5). A
     blurred agent overlaps its neighbouring positions, so the coarse layout is learned first.
     Measured at profile quick, noise 0, 5 seeds: it helps RCE (recon 9.6 -> 7.4, planning loss
@@ -198,7 +198,7 @@ class OneSeed:
         self.n = len(self.data)
 
     def begin_epoch(self, epoch: int, epochs: int) -> None:
-        self.net.begin_epoch(epoch, epochs)
+        self.net.start_epoch(epoch, epochs)
 
     def batches(self, batch_size: int):
         """The epoch's mini-batches, in an order drawn from the seed's generator."""

@@ -4,7 +4,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor, nn
 
-from rce.gaussian import log_prob_diag
+from rce.gaussian import bce_with_logits_sum, kl_diag_std_normal, log_prob_diag
 
 Batch = dict[str, Tensor]  # x [B, C, H, W], u [B, n_u], x_next [B, C, H, W] (float32); with
 # more steps (env.rollout_steps K > 1) also x_more [B, K-1, C, H, W] and u_more [B, K-1, n_u]
@@ -21,8 +21,8 @@ def check_variant(variant: str, variants: dict[str, str], model: str) -> str:
 class LatentModel(nn.Module):
     """A locally-linear controllable embedding: encoder, decoder and a local linear transition.
 
-    The trainer only calls `begin_epoch` and `loss`; evaluation calls `encode`, `decode` and
-    `predict`; the planner only sees `linearize` / `step` (z' = A z + B u + c). A model defines
+    The trainer only calls `start_epoch` (which calls the model's hook `begin_epoch`) and
+    `loss`; evaluation calls `encode`, `decode` and `predict`; the planner only sees `linearize` / `step` (z' = A z + B u + c). A model defines
     its own loss on the triple (`pair_loss`); `loss` adds, for batches that go on for more
     steps, the rollout term (`rollout_nll`, weight `rollout_weight`), the same for every model.
 
@@ -38,6 +38,9 @@ class LatentModel(nn.Module):
     autocast_dtype: torch.dtype | None = None
     rollout_weight: float = 0.0   # env.rollout_weight, set by bench.models.build_model
     rollout_targets: str = "fixed"  # env.rollout_targets: fixed | trained (rollout_nll)
+    warmup_epochs: int = 0        # profile.warmup_epochs: reconstruction only for these first epochs
+    prior_kl_weight: float = 0.0  # profile.prior_kl: weight of KL(q(z|x_t) || N(0, I)) (loss)
+    _in_warmup: bool = False
 
     def forward_net(self, module: nn.Module, *args: Tensor):
         """module(*args): under autocast while autocast_dtype is set, outputs as float32."""
@@ -46,6 +49,11 @@ class LatentModel(nn.Module):
         with torch.autocast(device_type=args[0].device.type, dtype=self.autocast_dtype):
             out = module(*args)
         return tuple(o.float() for o in out) if isinstance(out, tuple) else out.float()
+
+    def start_epoch(self, epoch: int, n_epochs: int) -> None:
+        """What the trainers call at each epoch: the warm-up flag, then the model's hook."""
+        self._in_warmup = epoch < self.warmup_epochs
+        self.begin_epoch(epoch, n_epochs)
 
     def begin_epoch(self, epoch: int, n_epochs: int) -> None:
         """Hook for loss-weight schedules; most models have none."""
@@ -56,8 +64,24 @@ class LatentModel(nn.Module):
 
     def loss(self, batch: Batch) -> tuple[Tensor, dict[str, Tensor]]:
         """(scalar loss to minimise, named per-term means for logging): pair_loss, plus
-        rollout_weight x rollout_nll when the batch holds more steps and the weight is > 0."""
+        rollout_weight x rollout_nll when the batch holds more steps and the weight is > 0.
+
+        Two training-recipe options, the same for every model (not in the paper; PCC-pytorch's):
+        prior_kl_weight w > 0 adds w KL(q(z|x_t) || N(0, I)) (term prior_kl; PCC adds 0.01 of a
+        VAE bound); warmup_epochs N > 0 logs the autoencoder loss BCE(x_t | dec(mean of
+        q(z|x_t))) (term ae_recon) and, for the first N epochs, trains on it alone (PCC's planar
+        warm-up: 100 of its 5000 epochs)."""
         total, terms = self.pair_loss(batch)
+        if self.warmup_epochs > 0 or self.prior_kl_weight > 0:
+            mu, logvar = self.encode(batch["x"])
+            if self.prior_kl_weight > 0:
+                kl = kl_diag_std_normal(mu, logvar).mean()
+                total, terms = total + self.prior_kl_weight * kl, {**terms, "prior_kl": kl}
+            if self.warmup_epochs > 0:
+                ae = bce_with_logits_sum(self.decode(mu), batch["x"]).mean()
+                terms = {**terms, "ae_recon": ae}
+                if self._in_warmup:
+                    return ae, terms
         if "u_more" in batch and self.rollout_weight > 0:
             nll = self.rollout_nll(batch).mean()
             total = total + self.rollout_weight * nll

@@ -92,6 +92,8 @@ def test_the_rollout_term_trains_on_longer_samples_when_asked(tmp_path):
     (["env.rollout_targets=frozen"], "invalid value for env.rollout_targets: 'frozen'; valid: fixed | trained"),
     (["env.rollout_steps=3", "train.parallel_seeds=2"],
      "invalid value for train.parallel_seeds: 2; valid: 1 while env.rollout_steps > 1"),
+    (["profile.warmup_epochs=-1"], "invalid value for profile.warmup_epochs: -1; valid: an integer >= 0"),
+    (["profile.prior_kl=-0.01"], "invalid value for profile.prior_kl: -0.01; valid: a finite float >= 0"),
     (["plan.initial_guesses=0"], "invalid value for plan.initial_guesses: 0; valid: an integer >= 1"),
     (["plan.latent_cost=pcc"],
      "invalid value for plan.latent_cost: 'pcc'; valid: normalised | fixed | whitened"),

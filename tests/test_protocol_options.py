@@ -82,3 +82,47 @@ def test_planning_inputs_give_the_latent_means_covariance_only_when_whitened(smo
     z = latent_means(model, data, torch.device("cpu")).double().numpy()
     np.testing.assert_allclose(cov.numpy(), np.cov(z.T), rtol=1e-10)
     assert planning_inputs(cfg, None, data, torch.device("cpu")) == {}
+
+
+def _one_step(cfg_overrides, epoch):
+    """The smoke RCE model after one Adam step at `epoch` of 2 under the given recipe: (the
+    parameters before, after, the loss terms)."""
+    from bench.train import make_optimizer, train_step
+
+    cfg = compose(SMOKE + cfg_overrides)
+    domain = domain_of(cfg, 0.0)
+    torch.manual_seed(0)
+    model = build_model(cfg, domain, torch.device("cpu")).train()
+    data = load_or_generate(domain, 32, 0, "train", None)
+    batch = data.batch(torch.arange(32), torch.device("cpu"))
+    before = {k: v.detach().clone() for k, v in model.named_parameters()}
+    opt = make_optimizer(model.parameters(), lr=1e-3, weight_decay=0.0, device=torch.device("cpu"))
+    model.start_epoch(epoch, 2)
+    loss, terms = train_step(model.loss, opt, batch)
+    return model, before, loss.detach(), {k: v.detach() for k, v in terms.items()}, batch
+
+
+def test_a_reconstruction_warm_up_trains_the_autoencoder_alone_then_the_model_loss():
+    model, before, loss, terms, batch = _one_step(["profile.warmup_epochs=1"], epoch=0)
+    moved = {k for k, v in model.named_parameters() if not torch.equal(v, before[k])}
+    assert moved and all(k.startswith(("encoder.", "decoder.")) for k in moved), moved
+    assert float(loss) == pytest.approx(float(terms["ae_recon"]))
+    model, before, loss, terms, _ = _one_step(["profile.warmup_epochs=1"], epoch=1)
+    moved = {k for k, v in model.named_parameters() if not torch.equal(v, before[k])}
+    assert any(not k.startswith(("encoder.", "decoder.")) for k in moved)   # the transition too
+    assert float(loss) != pytest.approx(float(terms["ae_recon"])) and "ae_recon" in terms
+    _, _, plain, plain_terms, _ = _one_step([], epoch=0)
+    assert "ae_recon" not in plain_terms and "prior_kl" not in plain_terms
+
+
+def test_the_prior_kl_adds_its_weight_times_the_kl_to_the_standard_normal():
+    from rce.gaussian import kl_diag_std_normal
+
+    _, _, plain, _, _ = _one_step([], epoch=0)
+    model, _, loss, terms, batch = _one_step(["profile.prior_kl=0.5"], epoch=0)
+    torch.manual_seed(0)
+    fresh = build_model(compose(SMOKE), domain_of(compose(SMOKE), 0.0), torch.device("cpu"))
+    mu, logvar = fresh.encode(batch["x"])
+    kl = kl_diag_std_normal(mu, logvar).mean()
+    assert float(terms["prior_kl"]) == pytest.approx(float(kl), rel=1e-5)
+    assert float(loss) == pytest.approx(float(plain) + 0.5 * float(kl), rel=1e-5)
