@@ -1,7 +1,7 @@
 """An optional start for the encoder (env.eigenmap_epochs): its means regressed onto a Laplacian
 eigenmap of the training observations before the model's own loss takes over. Not in the paper.
 
-Why (planar; README, Design notes): from a random start, most maps of both models come out with
+Why (planar; docs/design.md, Eigenmap start): from a random start, most maps of both models come out with
 the wrong topology (the ring of positions around the arena's centre is not wrapped around the
 latent centre), and gradient descent keeps that; a map started with the right topology stays
 right. The eigenmap gives that start without the true state: it uses only the images and the

@@ -17,7 +17,7 @@ PROCESS_ENV = {
     "MUJOCO_GL": "egl",            # headless MuJoCo rendering on the CPU (Mesa llvmpipe)
     # torch's CPU allocator asks the kernel for 2 MB pages for tensors of 2 MB and more: far
     # fewer page faults on the conv nets' large feature maps, which torch allocates afresh each
-    # step (bf16 cart-pole step 1.2x faster; README, Performance). Results are unchanged.
+    # step (bf16 cart-pole step 1.2x faster; docs/performance.md). Results are unchanged.
     "THP_MEM_ALLOC_ENABLE": "1",
 }
 

@@ -29,7 +29,7 @@ Writes results/bench/<host>-<date>.json and prints a short table. Parts:
   decoder's layers through torch.compile (inductor) against the same step eager; the two models
   step in turn, pair by pair, so whatever else loads the machine slows both alike; the speed-up
   is the median over pairs, the compile time what the first compiled steps cost over eager ones.
-  Training does not compile: measured on this CPU, it does not pay (README, Performance).
+  Training does not compile: measured on this CPU, it does not pay (docs/performance.md).
 
 The report ends with the performance targets (TARGETS), each met or missed with the measured or
 estimated value it rests on; a target whose part was not measured is "not measured".

@@ -1,4 +1,4 @@
-"""Diagnostics of planar latent maps and data, the numbers behind the README's analysis of folds.
+"""Diagnostics of planar latent maps and data, the numbers behind the analysis of folds (docs/findings/planar_folds.md).
 
     python -m bench.planar_maps RUN_DIR [RUN_DIR ...]   per finished planar run: latent_r2 per
         state coordinate, how the map keeps the distance from the arena's centre, the winding

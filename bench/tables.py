@@ -373,7 +373,7 @@ def note(spec: TableSpec, summary: pd.DataFrame, ci: bool = False) -> str:
             f"counted in the seeds column, never averaged in; success: % of those runs' episodes "
             f"that succeeded; Welch p: two-sided, unequal variances. paper: the paper's Table "
             f"{spec.table} (20 runs); absolute planning losses depend on each implementation's Q "
-            f"and R (README). Rules: {summary['rules'].iloc[0]}." + (f" {INTERVALS}" if ci else ""))
+            f"and R (docs/design.md). Rules: {summary['rules'].iloc[0]}." + (f" {INTERVALS}" if ci else ""))
 
 
 def goal_note(ci: bool = False) -> str:

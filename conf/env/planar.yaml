@@ -38,5 +38,5 @@ physics:
   cost_r: 0.01             # R = cost_r * I on the action in px
 blur:                    # training images blurred by sigma px at epoch 0, sharp after `fraction` of the
   sigma: 3.0             # epochs: the 4-pixel agent's map is then learned coarse-to-fine, unfolded
-  fraction: 0.3          # (README, Design notes; sigma 0: off)
+  fraction: 0.3          # (docs/design.md, Blur curriculum; sigma 0: off)
 model_params: {}
