@@ -268,12 +268,13 @@ def replan_with(run_dir: Path, overrides: list[str], out=sys.stdout) -> dict:
     episode, _ = replan(run, planning_generator(run))
     result = {"plan_loss": float(np.mean(episode.plan_loss)), "success": float(np.mean(episode.success)),
               "final_goal_error": float(np.mean(episode.final_error)),
+              "time_in_goal": float(np.mean(episode.time_in_goal)),
               "episodes_succeeded": int(np.sum(episode.success)),
               "episodes": int(np.size(episode.success)), "label": _label(run.cfg),
               "identity": rundirs.identity(run.cfg, without=("seed",))}
     print(f"{run_dir} {' '.join(overrides) or '(as run)'}: plan loss {result['plan_loss']:.2f}, "
-          f"success {result['success']:.2f}, final goal error {result['final_goal_error']:.2f}",
-          file=out)
+          f"success {result['success']:.2f}, final goal error {result['final_goal_error']:.2f}, "
+          f"time in goal {result['time_in_goal']:.2f}", file=out)
     return result
 
 
@@ -304,12 +305,13 @@ def replan_summary(results: list[dict]) -> list[str]:
         if len(twins) > 1:   # name the settings in which the groups of this label differ
             label += "".join(f" {k}={flat.get(k, '-')}" for k in sorted({k for f in twins for k in f})
                              if any(f.get(k, "-") != flat.get(k, "-") for f in twins))
-        rate, loss = (np.array([r[k] for r in rs]) for k in ("success", "plan_loss"))
+        rate, loss, tig = (np.array([r.get(k, np.nan) for r in rs])
+                           for k in ("success", "plan_loss", "time_in_goal"))
         spread = lambda a: f" ± {np.std(a, ddof=1):.2g}" if len(a) > 1 else ""  # noqa: E731
         lines.append(f"{label}: {sum(r['episodes_succeeded'] for r in rs)}/"
                      f"{sum(r['episodes'] for r in rs)} episodes succeed over {len(rs)} run(s); "
                      f"success per run {rate.mean():.2f}{spread(rate)}, planning loss "
-                     f"{loss.mean():.4g}{spread(loss)}")
+                     f"{loss.mean():.4g}{spread(loss)}, time in goal {tig.mean():.2f}{spread(tig)}")
     return lines
 
 

@@ -163,14 +163,15 @@ def _domain_and_model(env: str, model: str, device, profile: str = "paper"):
     return cfg, domain, build_model(cfg, domain, device)
 
 
-def _training_step_setup(env: str, model_name: str, batch: int, device, n_batches: int = 8):
-    """The model at the paper's architecture, its trainer's optimizer, and n_batches fixed
-    batches of random frames: what one timed training step needs."""
+def _training_step_setup(env: str, model_name: str, batch: int, device, n_batches: int = 8,
+                         profile: str = "paper"):
+    """The model at the profile's architecture (the paper's by default), its trainer's
+    optimizer, and n_batches fixed batches of random frames: what one timed training step needs."""
     import torch
 
     from bench.train import make_optimizer
 
-    cfg, domain, model = _domain_and_model(env, model_name, device)
+    cfg, domain, model = _domain_and_model(env, model_name, device, profile)
     data = _random_data(domain, max(4 * batch, 256), device)
     opt = make_optimizer(model.parameters(), lr=cfg.profile.lr,
                          weight_decay=cfg.profile.weight_decay, device=device)
@@ -182,12 +183,12 @@ def _training_step_setup(env: str, model_name: str, batch: int, device, n_batche
 # --- parts ---------------------------------------------------------------------------------------
 
 def bench_train(env: str, model_name: str, batch: int, device, seconds: float,
-                precision: str = "fp32") -> dict:
+                precision: str = "fp32", profile: str = "paper") -> dict:
     from torch.utils.flop_counter import FlopCounterMode
 
     from bench.train import mixed_precision, train_step
 
-    model, opt, batches = _training_step_setup(env, model_name, batch, device)
+    model, opt, batches = _training_step_setup(env, model_name, batch, device, profile=profile)
     with FlopCounterMode(display=False) as counter:
         loss, _ = model.loss(batches[0])
         loss.backward()
@@ -200,7 +201,7 @@ def bench_train(env: str, model_name: str, batch: int, device, seconds: float,
             train_step(model.loss, opt, next(cycle))
         faults = (resource.getrusage(resource.RUSAGE_SELF).ru_minflt - faults) / 2
     return {"env": env, "model": model_name, "batch": batch, "precision": precision,
-            "step_ms": per_step * 1e3, "page_faults_per_step": faults,
+            "profile": profile, "image": f"{batches[0]['x'].shape[-1]}px", "step_ms": per_step * 1e3, "page_faults_per_step": faults,
             "huge_pages": os.environ.get("THP_MEM_ALLOC_ENABLE", "0") == "1",
             "samples_per_s": batch / per_step, "mflop_per_sample": flops / 1e6,
             "gflops": flops * batch / per_step / 1e9, "steps": steps}
@@ -366,13 +367,17 @@ def run(opts: dict, stream=None) -> dict:
             cfg = _cfg([f"env={env}", "profile=paper"])
             batches = [opts["batch"], int(cfg.profile.batch_size),
                        int(_cfg([f"env={env}", "profile=quick"]).profile.batch_size)]
-            for batch in dict.fromkeys(batches):
+            quick = _cfg([f"env={env}", "profile=quick"])
+            shapes = [(batch, "paper") for batch in dict.fromkeys(batches)]
+            if quick.env.net != cfg.env.net or quick.env.physics != cfg.env.physics:
+                shapes.append((int(quick.profile.batch_size), "quick"))   # its own sizes
+            for batch, profile in shapes:
                 for model in ("rce", "e2c"):
                     for precision in precisions:
-                        r = bench_train(env, model, batch, device, secs, precision)
+                        r = bench_train(env, model, batch, device, secs, precision, profile)
                         r["fraction_of_peak"] = r["gflops"] / report["peak"][precision]["gflops"]
                         report["train"].append(r)
-                        say(f"train {env:8s} {model} batch {batch:3d} {precision}: "
+                        say(f"train {env:8s} {model} {profile:5s} {r['image']:5s} batch {batch:3d} {precision}: "
                             f"{r['samples_per_s']:8.0f} samples/s, {r['mflop_per_sample']:7.1f} "
                             f"MFLOP/sample, {r['gflops']:6.1f} GFLOP/s = "
                             f"{100 * r['fraction_of_peak']:4.1f}% of the {precision} peak "
@@ -456,8 +461,8 @@ def precisions_here(asked: list[str], device, say) -> list[str]:
 
 # (name, what is compared, limit): issue 15's targets on 2 threads of this machine kind
 TARGETS = (
-    ("cartpole quick learned run <= 45 min", "cartpole", 45 * 60),
-    ("arm quick learned run <= 5 h", "arm", 5 * 3600),
+    ("cartpole quick learned run <= 20 min", "cartpole", 20 * 60),
+    ("arm quick learned run <= 20 min", "arm", 20 * 60),
     ("planar quick learned run <= 60 s wall", "planar e2e", 60),
     ("conv-domain training >= 40% of the bf16 peak at batch 32", "conv", 0.40),
     ("MLP-domain training >= 25% of the bf16 peak at batch 32", "mlp", 0.25),
@@ -466,28 +471,48 @@ TARGETS = (
 
 
 def targets(report: dict) -> list[dict]:
-    """Each target, met or missed, with the value it rests on. A quick run's training time is
-    estimated from the fastest measured step at the quick profile's batch (RCE, the best
-    precision) times its samples and epochs; planning, data and start-up come on top."""
+    """Each target, met or missed, with the value it rests on. A conv domain's quick learned run
+    is estimated from the measured steps of its quick architecture at the quick profile's batch
+    (the slower of RCE and E2C, in the faster precision) times its samples and epochs, plus the
+    measured data generation (train and test splits) and quick planning episode where those
+    parts ran; start-up and evaluation come on top (seconds)."""
     out = []
     train = report.get("train") or []
 
-    def best(env: str, batch: int) -> dict | None:
-        rows = [r for r in train if r["env"] == env and r["batch"] == batch and r["model"] == "rce"]
-        return max(rows, key=lambda r: r["samples_per_s"], default=None)
+    def best(env: str, batch: int, profile: str) -> dict | None:
+        rows = [r for r in train if r["env"] == env and r["batch"] == batch
+                and r.get("profile", "paper") == profile]
+        per_model = {}
+        for r in rows:   # each model's faster precision
+            if r["model"] not in per_model or r["samples_per_s"] > per_model[r["model"]]["samples_per_s"]:
+                per_model[r["model"]] = r
+        return min(per_model.values(), key=lambda r: r["samples_per_s"], default=None)
 
     for name, what, limit in TARGETS:
         value, met = "not measured", None
         if what in ("cartpole", "arm"):
             quick = _cfg([f"env={what}", "profile=quick"])
-            row = best(what, int(quick.profile.batch_size))
+            row = best(what, int(quick.profile.batch_size), "quick")
             if row:
                 n = quick.profile.n_train if quick.profile.n_train is not None else quick.env.n_train
+                n_test = quick.profile.n_test if quick.profile.n_test is not None else quick.env.n_test
                 seconds = int(n) * int(quick.profile.epochs) / row["samples_per_s"]
+                parts = [f"training {seconds / 60:.1f} min ({row['model']} {row['image']}, "
+                         f"{row['samples_per_s']:.0f} samples/s {row['precision']}, batch "
+                         f"{row['batch']}, x {n} samples x {quick.profile.epochs} epochs)"]
+                data = [r for r in report.get("data") or [] if r["env"] == what]
+                if data:
+                    extra = data[0]["seconds_per_1000"] * (int(n) + int(n_test)) / 1000
+                    seconds += extra
+                    parts.append(f"data {extra / 60:.1f} min")
+                plan = [r for r in report.get("plan") or [] if r["env"] == what and
+                        r["model"] == "rce" and r["profile"] == "quick" and r["episodes"] == 1]
+                if plan:
+                    seconds += plan[0]["seconds"]
+                    parts.append(f"planning {plan[0]['seconds'] / 60:.1f} min")
                 met = seconds <= limit
-                value = (f"training alone about {seconds / 3600:.1f} h: {row['samples_per_s']:.0f} "
-                         f"samples/s ({row['precision']}, batch {row['batch']}) x {n} samples x "
-                         f"{quick.profile.epochs} epochs")
+                value = (f"about {seconds / 60:.0f} min on {report['threads']} thread(s): "
+                         + " + ".join(parts))
         elif what == "planar e2e":
             rows = [r for r in report.get("e2e") or [] if r["profile"] == "quick" and not r["returncode"]]
             if rows:

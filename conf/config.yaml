@@ -4,6 +4,9 @@ defaults:
   - model: rce
   - env: planar
   - profile: quick
+  # a domain's sizes at a profile where they differ from the appendix's (conf/env_profile/
+  # <env>_<profile>.yaml: cart-pole and arm at quick), after env and profile so it wins
+  - optional env_profile: ${env}_${profile}
   - _self_
   - override hydra/job_logging: none
   - override hydra/hydra_logging: none

@@ -94,6 +94,7 @@ def test_the_rollout_term_trains_on_longer_samples_when_asked(tmp_path):
      "invalid value for train.parallel_seeds: 2; valid: 1 while env.rollout_steps > 1"),
     (["profile.warmup_epochs=-1"], "invalid value for profile.warmup_epochs: -1; valid: an integer >= 0"),
     (["profile.prior_kl=-0.01"], "invalid value for profile.prior_kl: -0.01; valid: a finite float >= 0"),
+    (["env=cartpole", "+env.physics.image_size=36"], "cartpole image_size must be an integer >= 16 and a multiple of 8"),
     (["plan.initial_guesses=0"], "invalid value for plan.initial_guesses: 0; valid: an integer >= 1"),
     (["plan.latent_cost=pcc"],
      "invalid value for plan.latent_cost: 'pcc'; valid: normalised | fixed | whitened"),

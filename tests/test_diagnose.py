@@ -107,6 +107,7 @@ def test_replanning_as_run_gives_the_runs_episode_and_other_settings_apply(tmp_p
     metrics = rundirs.read_metrics(run)
     same = replan_with(run, [], out=io.StringIO())
     assert same["plan_loss"] == pytest.approx(metrics["plan_loss"], rel=1e-9)
+    assert same["time_in_goal"] == pytest.approx(metrics["time_in_goal"], rel=1e-9)
     other = replan_with(run, ["env.mpc_horizon=3", "plan.latent_r=1.0"], out=io.StringIO())
     assert other["plan_loss"] != same["plan_loss"]
     three = replan_with(run, ["plan.episodes=3"], out=io.StringIO())
@@ -126,6 +127,7 @@ def test_replanning_as_run_gives_the_runs_episode_and_other_settings_apply(tmp_p
     assert lines[1].startswith(f"{three['label']} env.eigenmap_neighbours={k + 1} plan.episodes=3: ")
     assert lines[2].startswith(f"{same['label']} env.eigenmap_neighbours={k} plan.episodes=1: ")
     assert f"planning loss {three['plan_loss']:.4g}" in lines[0]
+    assert f"time in goal {three['time_in_goal']:.2f} ± 0" in lines[0]
     (alone,) = replan_summary([same, {**same, "plan_loss": same["plan_loss"] + 2}])
     assert alone.startswith(f"{same['label']}: ")   # one group: the label alone
     assert f"planning loss {same['plan_loss'] + 1:.4g}" in alone

@@ -4,6 +4,7 @@ noise's std is the level times the documented unit; images change exactly when t
 state changes; the oracle's linearization is the derivative of the true step; the dm_env."""
 import numpy as np
 import pytest
+import torch
 
 from bench.data import generate
 from bench.domains import DOMAINS, build_domain
@@ -166,3 +167,22 @@ def test_the_dm_env_episode_is_the_configs_horizon_T(name):
         ts = env.step(np.zeros(d.action_dim))
         steps += 1
     assert steps == 7
+
+
+@pytest.mark.parametrize("name, paper, quick", [("cartpole", 80, 40), ("arm", 128, 64)])
+def test_the_image_side_is_a_domain_parameter_and_quick_renders_smaller(name, paper, quick):
+    from bench.cli import compose
+    from bench.domains import domain_of
+    from bench.models import build_model
+
+    for profile, side in (("paper", paper), ("quick", quick)):
+        cfg = compose([f"env={name}", f"profile={profile}", "model=rce"])
+        d = domain_of(cfg, 0.0)
+        assert d.obs_shape == (2, side, side) and d.image_size == side
+        images = d.render(d.sample_states(np.random.default_rng(0), 3))
+        assert images.shape == (3, side, side) and (images > 0.5).any(axis=(1, 2)).all()
+        model = build_model(cfg, d, torch.device("cpu"))
+        x = torch.zeros(2, 2, side, side)
+        assert model.decode(model.encode(x)[0]).shape == x.shape   # the nets follow the image side
+    with pytest.raises(ValueError, match=f"{name} image_size must be an integer >= 16 and a multiple of 8"):
+        build_domain(name, {"image_size": 36}, 0.0)

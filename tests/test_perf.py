@@ -73,3 +73,25 @@ def test_compile_part_times_compiled_against_eager_steps():
         torch.set_num_threads(previous)
     assert r["pairs"] >= 10 and r["eager_ms"] > 0 and r["compiled_ms"] > 0 and r["speedup"] > 0
     assert r["compile_seconds"] > 0     # the first compiled steps compile: they cost more
+
+
+def test_a_conv_domain_quick_run_is_estimated_from_its_quick_architecture():
+    """The cart-pole target adds training at the quick architecture (the slower model in its
+    faster precision) x the quick profile's samples and epochs, data and one planning episode;
+    the paper architecture's rows do not count."""
+    quick = perf._cfg(["env=cartpole", "profile=quick"])
+    n, epochs, batch = int(quick.env.n_train), int(quick.profile.epochs), int(quick.profile.batch_size)
+    row = lambda model, sps, profile="quick", precision="fp32": {   # noqa: E731
+        "env": "cartpole", "model": model, "batch": batch, "precision": precision,
+        "profile": profile, "image": "40px", "samples_per_s": sps, "fraction_of_peak": 0.5}
+    report = {"threads": 1, "train": [row("rce", 300.0), row("e2c", 200.0), row("e2c", 150.0, precision="bf16"),
+                                      row("rce", 5.0, "paper"), row("e2c", 4.0, "paper")],
+              "data": [{"env": "cartpole", "seconds_per_1000": 10.0}],
+              "plan": [{"env": "cartpole", "model": "rce", "profile": "quick", "episodes": 1, "seconds": 30.0}]}
+    (target,) = [t for t in perf.targets(report) if t["target"].startswith("cartpole quick")]
+    seconds = n * epochs / 200.0 + 10.0 * (n + int(quick.env.n_test)) / 1000 + 30.0
+    assert target["value"].startswith(f"about {seconds / 60:.0f} min on 1 thread(s): training")
+    assert target["verdict"] == ("met" if seconds <= 20 * 60 else "missed")
+    report["train"] = [r for r in report["train"] if r["profile"] == "paper"]
+    (target,) = [t for t in perf.targets(report) if t["target"].startswith("cartpole quick")]
+    assert target["verdict"] == "not measured"

@@ -15,7 +15,7 @@ import numpy as np
 from bench.domains.base import DOMAINS
 from bench.domains.mujoco_domain import QUALITY, MujocoDomain
 
-IMAGE_SIZE = 128
+IMAGE_SIZE = 128   # the appendix's image side (the default of params image_size)
 
 DEFAULT_PARAMS: dict[str, Any] = {
     "link_lengths": [0.35, 0.3, 0.25],   # m; reach 0.9 m
@@ -35,6 +35,7 @@ DEFAULT_PARAMS: dict[str, Any] = {
     "noise_unit": [0.005, 0.005, 0.005, 0.02, 0.02, 0.02],
     "cost_q": [1.0, 1.0, 1.0, 0.01, 0.01, 0.01],
     "cost_r": 0.1,
+    "image_size": IMAGE_SIZE,            # image side, px: a multiple of 8, >= 16
     "view_half": 1.0,                    # the view is [-1, 1]^2 m about the shoulder
     "episode_steps": 100,                # dm_env time limit, control steps
 }
@@ -83,7 +84,7 @@ def arm_mjcf(params: dict) -> str:
   <flag contact="disable"/>
 </option>
 <visual>
-  <global offwidth="{IMAGE_SIZE}" offheight="{IMAGE_SIZE}"/>
+  <global offwidth="{int(params['image_size'])}" offheight="{int(params['image_size'])}"/>
   <quality {" ".join(f'{k}="{v}"' for k, v in QUALITY.items())}/>
   <headlight ambient="1 1 1" diffuse="0 0 0" specular="0 0 0" active="1"/>
 </visual>

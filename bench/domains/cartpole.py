@@ -3,7 +3,8 @@
 Physics: dm_control suite `cartpole` (1 kg cart on a slider limited to +-1.8 m, a 0.1 kg 1 m
 pole, RK4 at 0.01 s, motor gear 10: ctrl 1 = 10 N), read from the installed suite's MJCF and
 given a flat look and our camera. State s = (x, theta, x_dot, theta_dot), theta = 0 upright,
-wrapped to [-pi, pi); action = the suite's ctrl in [-1, 1]. Observation: two 80x80 frames.
+wrapped to [-pi, pi); action = the suite's ctrl in [-1, 1]. Observation: two frames of
+image_size x image_size pixels (80, the appendix's; profile quick renders 40).
 """
 from __future__ import annotations
 
@@ -15,7 +16,7 @@ import numpy as np
 from bench.domains.base import DOMAINS
 from bench.domains.mujoco_domain import HIDDEN_GROUP, MujocoDomain, flat_visual, suite_xml
 
-IMAGE_SIZE = 80
+IMAGE_SIZE = 80   # the appendix's image side (the default of params image_size)
 
 DEFAULT_PARAMS: dict[str, Any] = {
     "action_limit": 1.0,              # |ctrl| <= 1, i.e. |force| <= 10 N (the suite's)
@@ -28,6 +29,7 @@ DEFAULT_PARAMS: dict[str, Any] = {
     "noise_unit": [0.005, 0.005, 0.02, 0.03],
     "cost_q": [1.0, 10.0, 0.1, 0.1],  # Q = diag(cost_q) on (x, theta, x_dot, theta_dot)
     "cost_r": 0.1,                    # R = cost_r on ctrl
+    "image_size": IMAGE_SIZE,         # image side, px: a multiple of 8, >= 16
     "pole_radius": 0.06,              # drawn radius of the pole, m (massless render geom)
     "view_half": 2.0,                 # the view is x in [-2, 2] m, z in [-1, 3] m
     "episode_steps": 100,             # dm_env time limit, control steps
@@ -63,7 +65,7 @@ class Cartpole(MujocoDomain):
         0.045 m pole would be under 2 px wide at 20 px/m).
         """
         root = suite_xml("cartpole")
-        flat_visual(root, IMAGE_SIZE)
+        flat_visual(root, int(params["image_size"]))
         world = root.find("worldbody")
         for geom in world.findall("geom"):
             if geom.get("name", "").startswith("rail"):

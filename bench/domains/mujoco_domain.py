@@ -84,6 +84,15 @@ def flat_visual(root: ET.Element, size: int) -> None:
     root.insert(0, visual)
 
 
+def checked_image_size(domain: str, value) -> int:
+    """The image side in pixels: an integer >= 16 and a multiple of 8 (the conv nets halve it
+    three times), else a ValueError naming the domain and the value."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 16 or value % 8:
+        raise ValueError(f"{domain} image_size must be an integer >= 16 and a multiple of 8 "
+                         f"(pixels; the conv nets halve it three times), got {value!r}")
+    return int(value)
+
+
 def wrap_angle(a: np.ndarray) -> np.ndarray:
     """Angles to [-pi, pi)."""
     return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
@@ -219,6 +228,8 @@ class MujocoDomain(Domain):
 
     def __init__(self, params: dict, noise: float):
         super().__init__(complete_params(self.name, params, self.DEFAULTS), noise)
+        if "image_size" in self.params:   # a domain whose image side is a parameter
+            self.image_size = checked_image_size(self.name, self.params["image_size"])
         for key, what in (("action_repeat", "physics steps per control step"),
                           ("episode_steps", "control steps per dm_env episode")):
             value = self.params[key]
