@@ -10,7 +10,7 @@ JOBS ?=                      # parallel runs (joblib); empty: one per core
 SWEEP_ARGS ?=                # more overrides, e.g. hydra/launcher=slurm device=cuda
 TABLES := table1 table2 table3 table4
 
-.PHONY: help install lock upgrade egl test smoke bench tables $(TABLES)
+.PHONY: help install lock upgrade egl test smoke bench gpu-check tables $(TABLES)
 help:
 	@echo "make install   set up: EGL libraries (apt, if missing), CPU torch 2.13.0 (if no torch), then every"
 	@echo "               dependency at its version in requirements.lock, and rce-bench itself (editable)"
@@ -19,6 +19,9 @@ help:
 	@echo "make test      the import contract (lint-imports), then the test suite (pytest)"
 	@echo "make smoke     one tiny end-to-end run per model on planar"
 	@echo "make bench     the benchmark: results/bench/<host>-<date>.json (BENCH_ARGS='parts=train env=planar ...')"
+	@echo "make gpu-check on a GPU machine, one call of a few minutes: smoke runs, a planar paper run, 2 epochs"
+	@echo "               of cart-pole and arm at profile paper, samples/s vs the bf16 peak, the tables' estimated time"
+	@echo "               (DEVICE=cpu GPU_CHECK_ARGS='n_train=64 ...' checks the script here)"
 	@echo "make table1    the paper's Table 1 (planar): sweep, then results/tables/table1.{md,csv,tex}"
 	@echo "               (table2 pendulum, table3 cartpole, table4 arm; 'make tables': all four)"
 	@echo "               PROFILE=paper (default, days on 2 CPUs) | quick (5 seeds, fewer epochs) | smoke"
@@ -74,6 +77,12 @@ smoke:
 BENCH_ARGS ?=
 bench:
 	rce-bench perf $(BENCH_ARGS)
+
+# The one call a session holding a GPU makes (bench/gpu_check.py); DEVICE=cpu runs it here
+DEVICE ?= cuda
+GPU_CHECK_ARGS ?=
+gpu-check:
+	$(PY) -m bench.gpu_check device=$(DEVICE) $(GPU_CHECK_ARGS)
 
 # Each table: the grid's size and time estimate, the sweep (resumable: rerun to finish a killed
 # one), then the table from whatever runs exist, even when some runs failed.

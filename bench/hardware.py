@@ -32,7 +32,22 @@ def resolve_device(name: str) -> torch.device:
     if name == "cuda" and not torch.cuda.is_available():
         raise HardwareError("invalid value for device: 'cuda'; valid: cpu or auto (no CUDA GPU is "
                             "visible to torch on this machine)")
-    return torch.device(name)
+    device = torch.device(name)
+    if device.type == "cuda":
+        configure_cuda()
+    return device
+
+
+def configure_cuda() -> None:
+    """TF32 matmuls and convolutions where the GPU has tensor cores for them (sm80+; fp32 runs
+    keep fp32 storage and accumulation, the inputs rounded to TF32's 10-bit mantissa), and
+    cuDNN's autotuner: the shapes of a run never change, so the first batches pick the fastest
+    convolution algorithms. The CPU path is untouched."""
+    major, _ = torch.cuda.get_device_capability()
+    if major >= 8:
+        torch.backends.cuda.matmul.allow_tf32 = True
+        torch.backends.cudnn.allow_tf32 = True
+    torch.backends.cudnn.benchmark = True
 
 
 def fast_bf16(device: torch.device) -> tuple[bool, str]:

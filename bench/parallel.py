@@ -22,7 +22,8 @@ from torch import Tensor, nn
 from torch.func import functional_call, stack_module_state, vmap
 
 from bench.data import Dataset, as_float_images
-from bench.train import BlurCurriculum, TrainingDiverged, TrainResult, fit, make_optimizer
+from bench.train import (BlurCurriculum, TrainingDiverged, TrainResult, cuda_rng_state, fit,
+                         make_optimizer, restore_cuda_rng)
 from rce.latent import LatentModel
 
 log = logging.getLogger(__name__)
@@ -127,7 +128,8 @@ class Stacked:
         return {"params": {k: v.detach().clone() for k, v in self.stack.params.items()},
                 "optimizer": copy.deepcopy(self.stack.opt.state_dict()),
                 "generators": [g.get_state() for g in self.generators],
-                "torch_rng": torch.get_rng_state(), "histories": [[dict(r) for r in h] for h in histories],
+                "torch_rng": torch.get_rng_state(), **cuda_rng_state(),
+                "histories": [[dict(r) for r in h] for h in histories],
                 "epoch": int(epoch), "seconds": float(seconds)}
 
     def load(self, state: dict) -> list[list[dict]]:
@@ -138,6 +140,7 @@ class Stacked:
         for g, saved in zip(self.generators, state["generators"]):
             g.set_state(saved)
         torch.set_rng_state(state["torch_rng"])
+        restore_cuda_rng(state)
         return [[dict(r) for r in h] for h in state["histories"]]
 
 
@@ -180,7 +183,7 @@ def train_parallel(models: Sequence[LatentModel], datasets: Sequence[Dataset],
             result.final_state = {"model": model.state_dict(),
                                   "optimizer": stack.seed_optimizer_state(i),
                                   "generator": generators[i].get_state(),
-                                  "torch_rng": torch.get_rng_state(),
+                                  "torch_rng": torch.get_rng_state(), **cuda_rng_state(),
                                   "history": [dict(r) for r in histories[i]],
                                   "epoch": int(epochs), "seconds": float(seconds)}
             results.append(result)

@@ -182,17 +182,31 @@ def _training_step_setup(env: str, model_name: str, batch: int, device, n_batche
 
 # --- parts ---------------------------------------------------------------------------------------
 
-def bench_train(env: str, model_name: str, batch: int, device, seconds: float,
-                precision: str = "fp32", profile: str = "paper") -> dict:
+def _flops_per_sample(model, batch: dict) -> float:
+    """FLOPs of one forward + backward of the model's loss on `batch`, per sample (torch's
+    FlopCounterMode: the matmul and conv shapes)."""
     from torch.utils.flop_counter import FlopCounterMode
 
+    with FlopCounterMode(display=False) as counter:
+        loss, _ = model.loss(batch)
+        loss.backward()
+    model.zero_grad(set_to_none=True)
+    return counter.get_total_flops() / batch["u"].shape[0]
+
+
+def bench_flops_per_sample(env: str, model_name: str, batch: int, device, profile: str = "paper") -> float:
+    """FLOPs per training sample of a model at the profile's architecture (the paper's)."""
+    model, _, batches = _training_step_setup(env, model_name, batch, device, n_batches=1,
+                                             profile=profile)
+    return _flops_per_sample(model, batches[0])
+
+
+def bench_train(env: str, model_name: str, batch: int, device, seconds: float,
+                precision: str = "fp32", profile: str = "paper") -> dict:
     from bench.train import mixed_precision, train_step
 
     model, opt, batches = _training_step_setup(env, model_name, batch, device, profile=profile)
-    with FlopCounterMode(display=False) as counter:
-        loss, _ = model.loss(batches[0])
-        loss.backward()
-    flops = counter.get_total_flops() / batch
+    flops = _flops_per_sample(model, batches[0])
     cycle = itertools.cycle(batches)
     with mixed_precision(model, precision):
         per_step, steps = timed(lambda: train_step(model.loss, opt, next(cycle)), device, seconds)

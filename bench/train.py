@@ -202,7 +202,9 @@ class OneSeed:
 
     def batches(self, batch_size: int):
         """The epoch's mini-batches, in an order drawn from the seed's generator."""
-        order = torch.randperm(self.n, generator=self.generator)
+        # drawn on the host (the seed's generator, the same order on every device), moved to
+        # the device once per epoch: each batch then indexes the resident data on the device
+        order = torch.randperm(self.n, generator=self.generator).to(self.device)
         for lo in range(0, self.n, batch_size):
             yield self.data.batch(order[lo : lo + batch_size], self.device)
 
@@ -218,6 +220,7 @@ class OneSeed:
         self.opt.load_state_dict(state["optimizer"])
         self.generator.set_state(state["generator"])
         torch.set_rng_state(state["torch_rng"])
+        restore_cuda_rng(state)
         return [[dict(row) for row in state["history"]]]
 
 
@@ -309,7 +312,21 @@ def training_state(model, opt, generator, history, epoch: int, seconds: float) -
     """Everything needed to continue training; loadable with torch.load(weights_only=True)."""
     return {"model": model.state_dict(), "optimizer": opt.state_dict(),
             "generator": generator.get_state(), "torch_rng": torch.get_rng_state(),
+            **cuda_rng_state(),
             "history": [dict(r) for r in history], "epoch": int(epoch), "seconds": float(seconds)}
+
+
+def cuda_rng_state() -> dict:
+    """{"cuda_rng": the CUDA generators' states} where CUDA is initialised (the reparameterisation
+    noise of a GPU run is drawn there), else {}: a resumed GPU run draws the same noise."""
+    if torch.cuda.is_available() and torch.cuda.is_initialized():
+        return {"cuda_rng": torch.cuda.get_rng_state_all()}
+    return {}
+
+
+def restore_cuda_rng(state: dict) -> None:
+    if "cuda_rng" in state and torch.cuda.is_available():
+        torch.cuda.set_rng_state_all(state["cuda_rng"])
 
 
 def history_csv(history: list[dict[str, float]]) -> str:
