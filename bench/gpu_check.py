@@ -107,7 +107,7 @@ def _throughput(run: dict, env: str, device: str, peak_gflops: float) -> dict:
 def check(opts: dict, stream=None) -> int:
     import torch
 
-    from bench.cli import compose
+    from bench.config import compose
     from bench.hardware import fast_bf16
     from bench.perf import matmul_peak
 
