@@ -3,9 +3,10 @@ PY ?= python3
 PIP ?= $(PY) -m pip
 EGL_PKGS := libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1 libgl1
 export MUJOCO_GL ?= egl
-# the paper's tables: PROFILE=paper is the faithful reproduction (20 seeds, 500 epochs: days on
-# 2 CPUs), quick the same grid with 5 seeds and 100 epochs, smoke a seconds-long check
-PROFILE ?= paper
+# the paper's tables: PROFILE=quick (default; 5 seeds, 100 epochs, the conv domains smaller:
+# hours on 2 CPUs), paper the faithful reproduction (20 seeds, 500 epochs: days on 2 CPUs, its
+# size and estimate printed first), smoke a seconds-long check
+PROFILE ?= quick
 JOBS ?=                      # parallel runs (joblib); empty: one per core
 SWEEP_ARGS ?=                # more overrides, e.g. hydra/launcher=slurm device=cuda
 TABLES := table1 table2 table3 table4
@@ -22,9 +23,9 @@ help:
 	@echo "make gpu-check on a GPU machine, one call of a few minutes: smoke runs, a planar paper run, 2 epochs"
 	@echo "               of cart-pole and arm at profile paper, samples/s vs the bf16 peak, the tables' estimated time"
 	@echo "               (DEVICE=cpu GPU_CHECK_ARGS='n_train=64 ...' checks the script here)"
-	@echo "make table1    the paper's Table 1 (planar): sweep, then results/tables/table1.{md,csv,tex}"
+	@echo "make table1    the paper's Table 1 (planar): sweep, then results/tables/table1_<profile>.{md,csv,tex}"
 	@echo "               (table2 pendulum, table3 cartpole, table4 arm; 'make tables': all four)"
-	@echo "               PROFILE=paper (default, days on 2 CPUs) | quick (5 seeds, fewer epochs) | smoke"
+	@echo "               PROFILE=quick (default: 5 seeds, fewer epochs) | paper (days on 2 CPUs) | smoke"
 	@echo "               JOBS=N parallel runs; SWEEP_ARGS='hydra/launcher=slurm ...' for a cluster"
 
 # Every dependency, direct and transitive, at the exact version of requirements.lock (made by

@@ -9,7 +9,7 @@
                                            the table from whatever runs exist (results/tables/)
     rce-bench record RUN_DIR               regenerate a run's recording.rrd and latent_map.png
     rce-bench view RUN_DIR                 open a run's recording in the rerun viewer
-    rce-bench figure3 ENV [profile=NAME]   results/figures/figure3_ENV.png from the runs there are
+    rce-bench figure3 ENV [profile=NAME]   results/figures/figure3_ENV_PROFILE.png from the runs there are
     rce-bench calibrate experiment=table1  the domain's goal_kappa from the oracle and random policy
                                            on seeds 0-19 at the table's noise levels
     rce-bench compare RESULTS_A RESULTS_B  two folders' cells side by side (fp32 vs bf16, ...)

@@ -1,4 +1,4 @@
-"""Figures built from the runs that exist: figure3_<env>.png, the paper's Figure 3 per domain.
+"""Figures built from the runs that exist: figure3_<env>_<profile>.png, the paper's Figure 3 per domain.
 
 Figure 3 shows, per model and noise level, the latent map (encoder means of a lattice of true
 states, coloured by the true state) and a predicted trajectory. A cell's arrays are the run's
@@ -103,7 +103,7 @@ def _draw_missing(ax, why: str = "missing") -> None:
 
 def figure3(results_dir: Path, env: str, out: Path | None = None,
             profile: str | None = None) -> Path:
-    """results/figures/figure3_<env>.png: rows E2C, RCE; one column per noise level with runs.
+    """results/figures/figure3_<env>_<profile>.png: rows E2C, RCE; one column per noise level.
 
     A cell is the lowest seed with a map cell or a checkpoint (run_map_cell; the map: its
     lattice of true states, coloured like the recordings; black: the encoded probe trajectory;
@@ -114,8 +114,11 @@ def figure3(results_dir: Path, env: str, out: Path | None = None,
     from matplotlib.figure import Figure
 
     results_dir = Path(results_dir)
-    out = Path(out) if out is not None else results_dir / "figures" / f"figure3_{env}.png"
     folders = figure_runs(results_dir, env, profile)
+    if out is None:   # named with the profile: one profile's figure never replaces another's
+        shown = profile or (folders[0].profile if folders else None)
+        out = results_dir / "figures" / (f"figure3_{env}_{shown}.png" if shown else f"figure3_{env}.png")
+    out = Path(out)
     levels = noise_levels(folders)
     rows = len(FIGURE3_MODELS)
     fig = Figure(figsize=(CELL_INCHES * len(levels) + 0.6, CELL_INCHES * rows + 0.5), dpi=DPI)

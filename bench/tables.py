@@ -469,8 +469,9 @@ def build(spec: TableSpec, results_dir: str | Path, ci: bool = False) -> Built:
     summary = summarise(frame, spec)
     out = Path(results_dir) / "tables"
     markdown = to_markdown(summary, spec, ci)
-    paths = [save_tidy(frame, results_dir), out / f"{spec.name}.md", out / f"{spec.name}.csv",
-             out / f"{spec.name}.tex"]
+    stem = f"{spec.name}_{spec.profile}"   # named with the profile: one never replaces another
+    paths = [save_tidy(frame, results_dir), out / f"{stem}.md", out / f"{stem}.csv",
+             out / f"{stem}.tex"]
     atomic_write_text(paths[1], markdown)
     atomic_write_text(paths[2], summary.to_csv(index=False))
     atomic_write_text(paths[3], to_latex(summary, spec))

@@ -208,7 +208,7 @@ def test_figure3_draws_the_runs_that_exist_and_marks_the_rest_missing(finished_r
     size = ((CELL_INCHES * n_cols + 0.6) * DPI, (CELL_INCHES * len(FIGURE3_MODELS) + 0.5) * DPI)
     with Image.open(out) as img:
         assert img.format == "PNG" and np.allclose(img.size, size, atol=1)
-    assert figure3(root, "planar") == root / "figures" / "figure3_planar.png"
+    assert figure3(root, "planar") == root / "figures" / "figure3_planar_smoke.png"   # its profile
 
 
 def test_a_finished_learned_run_keeps_its_figure3_cell_as_its_checkpoint_gives_it(finished_run):

@@ -134,17 +134,17 @@ def test_cells_are_exact_means_stds_counts_and_welch_p(results):
 def test_files_written_and_the_tidy_frame(results):
     built = build(SPEC, results)
     names = sorted(p.name for p in built.paths)
-    assert names == ["runs.csv", "table1.csv", "table1.md", "table1.tex"]
-    md = (results / "tables" / "table1.md").read_text()
+    assert names == ["runs.csv", "table1_quick.csv", "table1_quick.md", "table1_quick.tex"]
+    md = (results / "tables" / "table1_quick.md").read_text()
     assert "| 0 | RCE | 4/4 | 2.50 ± 1.29 | 3.6 ± 1.7 |" in md
     assert "| 0 | E2C | 3/4 (1 failed) | 7.00 ± 2.00 | 7.4 ± 1.7 |" in md
     assert "| 2 | E2C | 1/4 (1 failed) | 9.00 |" in md
     assert "Welch p, RCE vs E2C" in md and "| 0 | random | 2/4 |" in md
     assert "16/32 runs finished, 2 failed, 14 missing" in md
     assert "16/32 runs finished, 2 failed, 14 missing" in built.summary_line()
-    tex = (results / "tables" / "table1.tex").read_text()
+    tex = (results / "tables" / "table1_quick.tex").read_text()
     assert r"\begin{tabular}" in tex and r"\bottomrule" in tex and r"2.50 $\pm$ 1.29" in tex
-    table_csv = list(csv.DictReader((results / "tables" / "table1.csv").open()))
+    table_csv = list(csv.DictReader((results / "tables" / "table1_quick.csv").open()))
     assert len(table_csv) == 8 and float(table_csv[0]["recon_loss_mean"]) == 2.5
     # tidy: one row per (model, env, noise, seed, metric) of every finished run, no *.partial
     tidy = collect(results)
@@ -196,7 +196,7 @@ def test_table_command_picks_the_profile_there_is_and_says_what_is_missing(tmp_p
     assert code == 0, err
     assert "2/32 runs finished, 0 failed, 30 missing (profile smoke)" in out
     assert "sweep experiment=table1 profile=smoke" in out
-    assert (tmp_path / "tables" / "table1.md").exists()
+    assert (tmp_path / "tables" / "table1_smoke.md").exists()
     write_run(tmp_path, "e2c", 0, 0, (1.0, 2.0, 3.0, 1.0), profile="quick")
     code, out, err = rce_bench(capsys, "table", "table1", f"results_dir={tmp_path}")
     assert code == 2 and "smoke (2 runs)" in err and "quick (1 run)" in err
@@ -237,11 +237,11 @@ def test_bootstrap_interval_is_scipys_and_the_same_on_every_build(results, tmp_p
     cell = f"12.0 ± 2.2 [{low:.1f}, {high:.1f}]"
     assert cell not in built.markdown
     assert "| 0 | RCE | 4/4 | 2.50 ± 1.29 | 3.6 ± 1.7 |" in built.markdown
-    assert cell.replace("±", r"$\pm$") in (results / "tables" / "table1.tex").read_text()
+    assert cell.replace("±", r"$\pm$") in (results / "tables" / "table1_quick.tex").read_text()
     assert cell in build(SPEC, results, ci=True).markdown
-    first = (results / "tables" / "table1.csv").read_text()
+    first = (results / "tables" / "table1_quick.csv").read_text()
     build(SPEC, results)
-    assert (results / "tables" / "table1.csv").read_text() == first
+    assert (results / "tables" / "table1_quick.csv").read_text() == first
     # 12 distinct seeds: enough distinct resample means that the generator's seed shows
     many = tmp_path_factory.mktemp("many")
     v = [10.3, 12.9, 11.1, 15.7, 9.2, 13.4, 10.8, 14.1, 12.2, 11.6, 16.5, 9.9]
@@ -309,7 +309,7 @@ def test_goal_metrics_table_and_tidy_frame(tmp_path):
     low, high = scipy_binomial(1, 4)
     assert f"25% [{low:.0f}, {high:.0f}]" in built.markdown
     assert "0.00 ± 0.00 [0.00, 0.00]" in built.markdown   # random's time in goal
-    header = set(next(csv.reader((tmp_path / "tables" / "table1.csv").open())))
+    header = set(next(csv.reader((tmp_path / "tables" / "table1_quick.csv").open())))
     for key in GOAL_KEYS:
         assert {f"{key}_mean", f"{key}_std", f"{key}_ci_low", f"{key}_ci_high"} <= header
     assert {"success_strict_k", "success_strict_n", "success_ci_low", "success_ci_high"} <= header
