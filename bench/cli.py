@@ -16,6 +16,9 @@
     rce-bench archive RESULTS_DIR DEST     each finished run's record (metrics, config, train
                                            log, map cell) copied into DEST, which alone
                                            rebuilds tables and figure3
+    rce-bench diagnose RUN_DIR ... [--replan KEY=VALUE ...]
+                                           a learned run's model against its planner: latent map,
+                                           open-loop drift, the episode re-planned (bench/diagnose.py)
     rce-bench list                         the models, envs, profiles and experiments there are
     rce-bench perf [parts=...] [env=...]   the benchmark (make bench): throughput vs the matmul
                                            peak, planning, data generation, end-to-end runs
@@ -311,7 +314,14 @@ def cmd_perf(args: list[str]) -> int:
         raise UsageError(str(err)) from None
 
 
-COMMANDS = {"run": cmd_run, "perf": cmd_perf, "sweep": cmd_sweep, "table": cmd_table, "record": cmd_record,
+def cmd_diagnose(args: list[str]) -> int:
+    """bench.diagnose's command line (its own options: python -m bench.diagnose --help)."""
+    from bench import diagnose
+
+    return diagnose.main(args)
+
+
+COMMANDS = {"diagnose": cmd_diagnose, "run": cmd_run, "perf": cmd_perf, "sweep": cmd_sweep, "table": cmd_table, "record": cmd_record,
             "view": cmd_view, "figure3": cmd_figure, "calibrate": cmd_calibrate,
             "compare": cmd_compare, "archive": cmd_archive, "list": cmd_list}
 
@@ -324,6 +334,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"commands: {', '.join(COMMANDS)}")
         return 0 if args else 2
     command = COMMANDS.get(args[0])
+    if command is not None and any(a in ("-h", "--help") for a in args[1:]):
+        print(command_usage(args[0]))
+        return 0
     setup_logging()
     try:
         if command is None:
@@ -340,6 +353,24 @@ def main(argv: list[str] | None = None) -> int:
             raise
         print(internal_error(err, args), file=sys.stderr)
         return 1
+
+
+def command_usage(name: str) -> str:
+    """The usage lines of one command (from the module's docstring), with what every run-like
+    command takes: KEY=VALUE overrides of conf/ (`rce-bench list` names the choices)."""
+    lines, keep = [], False
+    for line in __doc__.splitlines():
+        if line.startswith("    rce-bench "):
+            keep = line.split()[1] == name
+        elif not line.startswith("        "):
+            keep = False
+        if keep:
+            lines.append(line)
+    if name in ("run", "sweep", "table", "figure3", "calibrate"):
+        lines.append("\nKEY=VALUE: any key of the config (conf/config.yaml and its groups: model, env, "
+                     "profile, experiment; `rce-bench list` names them), e.g. model=e2c env=cartpole "
+                     "noise=2 seed=3 profile=smoke plan.episodes=20.")
+    return "usage:\n" + "\n".join(lines)
 
 
 DEBUG_SWITCH = "HYDRA_FULL_ERROR=1"

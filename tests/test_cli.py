@@ -151,3 +151,12 @@ def test_the_process_defaults_fill_only_what_the_environment_lacks(monkeypatch):
                               if k not in ("THP_MEM_ALLOC_ENABLE", "MUJOCO_GL")})
     assert out.returncode == 0, out.stderr
     assert out.stdout.split()[-2:] == ["1", "egl"]
+
+
+@pytest.mark.parametrize("command", ["run", "sweep", "table", "figure3", "record", "perf", "archive",
+                                     "diagnose"])
+def test_help_on_every_command_prints_its_usage_and_exits_0(command):
+    out = rce_bench(command, "--help")
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.startswith("usage:") and f"rce-bench {command}" in out.stdout
+    assert "Traceback" not in out.stderr and "LexerNoViableAltException" not in out.stdout + out.stderr
