@@ -189,12 +189,72 @@ def known_key(dotted: str) -> str | None:
         fields = {f.name: f for f in dataclasses.fields(node)}
         if part not in fields:
             where = ".".join(path) or "the top level"
-            return (f"unknown config key {dotted!r}: {where} has no key {part!r}; valid: "
-                    f"{', '.join(sorted(fields))}")
+            return (f"unknown config key {dotted!r}: {where} has no key {part!r}"
+                    f"{did_you_mean(part, fields)}; valid: {', '.join(sorted(fields))}")
         path.append(part)
         hint = fields[part].type
         node = _SCHEMAS.get(hint if isinstance(hint, str) else getattr(hint, "__name__", ""))
     return None
+
+
+def did_you_mean(name: str, valid) -> str:
+    """' (did you mean 'x'?)' for the closest valid name (difflib), else ''."""
+    import difflib
+
+    close = difflib.get_close_matches(name, list(valid), n=1, cutoff=0.6)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+def schema_field_type(dotted: str) -> str | None:
+    """The annotation of a schema key ('float', 'int', 'bool', 'str', ...) as written, or None
+    for a key the schema does not type (below an open mapping, or unknown)."""
+    import dataclasses
+
+    node: Any = Config
+    hint = None
+    for part in dotted.split("."):
+        if not dataclasses.is_dataclass(node):
+            return None
+        fields = {f.name: f for f in dataclasses.fields(node)}
+        if part not in fields:
+            return None
+        hint = fields[part].type
+        hint = hint if isinstance(hint, str) else getattr(hint, "__name__", str(hint))
+        node = _SCHEMAS.get(hint)
+    return hint
+
+
+_PARSERS = {"float": float, "int": int, "Optional[int]": int, "Optional[float]": float}
+_TYPE_WORDS = {"float": "a number", "int": "an integer", "Optional[int]": "null or an integer",
+               "Optional[float]": "null or a number", "bool": "true or false"}
+
+
+def check_override_values(overrides: list[str]) -> None:
+    """Each KEY=VALUE of the command line against the schema before Hydra sees it: an unknown
+    key (with the closest valid one), a value of the wrong type (naming the key and the type
+    expected). Sweep syntax (a,b / range(...) / ${...}) is left to Hydra."""
+    for item in overrides:
+        key, sep, value = item.partition("=")
+        if not sep or key.startswith(("+", "~", "hydra.")) or key in GROUPS or key == "experiment":
+            continue
+        if any(c in value for c in ",()${}[]") or value in ("null", "None"):
+            continue
+        problem = known_key(key)
+        if problem:
+            raise UsageError(problem)
+        hint = schema_field_type(key)
+        if hint == "bool":
+            ok = value.lower() in ("true", "false")
+        elif hint in _PARSERS:
+            try:
+                _PARSERS[hint](value)
+                ok = True
+            except ValueError:
+                ok = False
+        else:
+            continue
+        if not ok:
+            raise UsageError(f"invalid value for {key}: {value!r}; valid: {_TYPE_WORDS[hint]}")
 
 
 def register_configs() -> None:
@@ -347,7 +407,8 @@ def check_group_overrides(overrides: list[str]) -> None:
         if sep and key in GROUPS:
             for choice in value.split(","):
                 if choice not in group_options(key):
-                    raise UsageError(f"unknown {key} {choice!r}; valid: {', '.join(group_options(key))}")
+                    raise UsageError(f"unknown {key} {choice!r}{did_you_mean(choice, group_options(key))}; "
+                                     f"valid: {', '.join(group_options(key))}")
 
 
 def check_added_keys(overrides: list[str]) -> None:
@@ -396,6 +457,7 @@ def compose(overrides: list[str], hydra_node: bool = False):
     overrides = experiment_overrides(overrides)
     check_group_overrides(overrides)
     check_added_keys(overrides)
+    check_override_values(overrides)
     register_configs()
     try:
         with initialize_config_dir(config_dir=str(CONF_DIR), version_base=None):
