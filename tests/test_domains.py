@@ -186,3 +186,17 @@ def test_the_image_side_is_a_domain_parameter_and_quick_renders_smaller(name, pa
         assert model.decode(model.encode(x)[0]).shape == x.shape   # the nets follow the image side
     with pytest.raises(ValueError, match=f"{name} image_size must be an integer >= 16 and a multiple of 8"):
         build_domain(name, {"image_size": 36}, 0.0)
+
+
+def test_pendulum_lift_is_the_pendulum_at_pccs_torque_ratio_under_its_own_name():
+    from bench.cli import compose
+    from bench.domains import domain_of
+
+    lift, default = (domain_of(compose([f"env={name}"]), 0.0) for name in ("pendulum_lift", "pendulum"))
+    gravity_torque = 1.0 * 9.81 * 0.5           # the suite's 1 kg bob on a 0.5 m pole
+    assert lift.name == "pendulum_lift" and default.name == "pendulum"
+    assert lift.action_high[0] / gravity_torque == pytest.approx(1.33, abs=0.01)
+    assert default.action_high[0] / gravity_torque == pytest.approx(0.41, abs=0.01)
+    # the same system otherwise: a torque both allow gives the same step
+    s, u = np.array([[3.0, 0.2]]), np.array([[1.5]])
+    np.testing.assert_array_equal(lift.true_step(s, u), default.true_step(s, u))

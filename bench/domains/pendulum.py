@@ -101,3 +101,13 @@ class Pendulum(MujocoDomain):
         """(cos theta, sin theta, theta_dot): what an image shows, continuous across +-pi."""
         s = np.asarray(s).reshape(-1, 2)
         return np.stack([np.cos(s[:, 0]), np.sin(s[:, 0]), s[:, 1]], axis=1)
+
+
+@DOMAINS.add("pendulum_lift")
+class PendulumLift(Pendulum):
+    """The pendulum with PCC-pytorch's torque-to-gravity ratio (env=pendulum_lift): |torque| up
+    to 1.33 x the gravity torque m g l (4.9 N m), so it lifts without pumping, where the default
+    (0.41 x) swings up in 2-3 pumps, faithful to the paper's "underactuated". Its own name, so
+    its runs and tables never mix with the pendulum's (its own oracle and random rows)."""
+
+    name = "pendulum_lift"

@@ -1,0 +1,12 @@
+# The pendulum at PCC-pytorch's torque ratio (docs/findings/models_that_control.md): |torque| <=
+# 6.5 N m = 1.33 x the gravity torque m g l = 1 kg x 9.81 m/s^2 x 0.5 m, so the pole lifts
+# without pumping. The default pendulum (2 N m, 0.41 x) stays the paper's underactuated task.
+# Everything else is the pendulum's (conf/env/pendulum.yaml; PCC's 0.02 s steps are not taken:
+# ours stay 0.1 s). Runs go to runs/<profile>/pendulum_lift/: Table 2 under it is
+# make table2 SWEEP_ARGS=env=pendulum_lift
+defaults:
+  - pendulum
+  - _self_
+name: pendulum_lift
+physics:
+  action_limit: 6.5
