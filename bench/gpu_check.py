@@ -41,13 +41,9 @@ class GpuCheckError(ValueError):
 
 
 def parse(args: list[str]) -> dict:
-    opts = dict(OPTIONS)
-    for arg in args:
-        key, sep, value = arg.partition("=")
-        if not sep or key not in OPTIONS:
-            raise GpuCheckError(f"unknown option {arg!r}; valid: "
-                                + ", ".join(f"{k}=... (default {v or 'none'})" for k, v in OPTIONS.items()))
-        opts[key] = value
+    from bench.io import key_value_options
+
+    opts = key_value_options(args, OPTIONS, GpuCheckError)
     if opts["device"] not in ("cuda", "cpu"):
         raise GpuCheckError(f"invalid device {opts['device']!r}; valid: cuda, cpu")
     for key, valid in (("smoke_envs", ENVS), ("paper_envs", ("planar", "cartpole", "arm"))):

@@ -111,3 +111,16 @@ def setup_logging() -> None:
     """Log lines as plain messages on stderr (the CLI and each sweep job)."""
     logging.basicConfig(level=logging.INFO, format="%(message)s", force=True)
     logging.getLogger("OpenGL").setLevel(logging.WARNING)  # "No OpenGL_accelerate module" noise
+
+
+def key_value_options(args: list[str], defaults: dict[str, str], error: type[Exception]) -> dict:
+    """KEY=VALUE command-line options over `defaults` (a tool's own options: perf, gpu_check);
+    an unknown key or a word without `=` raises `error` naming every valid option."""
+    opts = dict(defaults)
+    for arg in args:
+        key, sep, value = arg.partition("=")
+        if not sep or key not in defaults:
+            raise error(f"unknown option {arg!r}; valid: "
+                        + ", ".join(f"{k}=... (default {v or 'none'})" for k, v in defaults.items()))
+        opts[key] = value
+    return opts

@@ -64,13 +64,9 @@ class PerfError(ValueError):
 
 
 def parse(args: list[str]) -> dict:
-    opts = dict(OPTIONS)
-    for arg in args:
-        key, sep, value = arg.partition("=")
-        if not sep or key not in OPTIONS:
-            raise PerfError(f"unknown option {arg!r}; valid: "
-                            + ", ".join(f"{k}=... (default {v})" for k, v in OPTIONS.items()))
-        opts[key] = value
+    from bench.io import key_value_options
+
+    opts = key_value_options(args, OPTIONS, PerfError)
     for key, valid in (("parts", PARTS), ("env", ENVS), ("e2e", ("smoke", "quick", "paper")),
                        ("precision", PRECISIONS)):
         chosen = [v for v in opts[key].split(",") if v]
