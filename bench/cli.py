@@ -10,6 +10,10 @@
     rce-bench record RUN_DIR               regenerate a run's recording.rrd and latent_map.png
     rce-bench view RUN_DIR                 open a run's recording in the rerun viewer
     rce-bench figure3 ENV [profile=NAME]   results/figures/figure3_ENV_PROFILE.png from the runs there are
+    rce-bench report RESULTS_DIR [profile=NAME] [out=DIR]
+                                           one page (report.md + PNGs) of a results folder or of
+                                           records: the tables, success and planning loss against
+                                           the noise, learning curves, Figure 3, the paper's claims
     rce-bench calibrate experiment=table1  the domain's goal_kappa from the oracle and random policy
                                            on seeds 0-19 at the table's noise levels
     rce-bench compare RESULTS_A RESULTS_B  two folders' cells side by side (fp32 vs bf16, ...)
@@ -314,6 +318,30 @@ def cmd_perf(args: list[str]) -> int:
         raise UsageError(str(err)) from None
 
 
+def cmd_report(args: list[str]) -> int:
+    """rce-bench report RESULTS_DIR [profile=NAME] [out=DIR] (bench/report.py)."""
+    from bench import report
+
+    folders = [a for a in args if not _is_option(a, ("profile", "out"))]
+    opts = dict(a.split("=", 1) for a in args if a not in folders)
+    if len(folders) != 1:
+        raise UsageError("rce-bench report RESULTS_DIR [profile=NAME] [out=DIR]: give one results "
+                         "folder (or a folder of records)")
+    try:
+        page = report.report(folders[0], opts.get("profile"), opts.get("out"))
+    except report.ReportError as err:
+        raise UsageError(str(err)) from None
+    print(f"report: {page}")
+    return 0
+
+
+def _is_option(arg: str, keys: tuple[str, ...]) -> bool:
+    """KEY=VALUE with KEY one of `keys` (a path holding '=', as a run folder's noise=0 does, is
+    not an option)."""
+    key, sep, _ = arg.partition("=")
+    return bool(sep) and key in keys
+
+
 def cmd_diagnose(args: list[str]) -> int:
     """bench.diagnose's command line (its own options: python -m bench.diagnose --help)."""
     from bench import diagnose
@@ -321,7 +349,7 @@ def cmd_diagnose(args: list[str]) -> int:
     return diagnose.main(args)
 
 
-COMMANDS = {"diagnose": cmd_diagnose, "run": cmd_run, "perf": cmd_perf, "sweep": cmd_sweep, "table": cmd_table, "record": cmd_record,
+COMMANDS = {"diagnose": cmd_diagnose, "report": cmd_report, "run": cmd_run, "perf": cmd_perf, "sweep": cmd_sweep, "table": cmd_table, "record": cmd_record,
             "view": cmd_view, "figure3": cmd_figure, "calibrate": cmd_calibrate,
             "compare": cmd_compare, "archive": cmd_archive, "list": cmd_list}
 

@@ -1,0 +1,222 @@
+"""`rce-bench report RESULTS_DIR [profile=NAME] [out=DIR]`: one self-contained page per results folder.
+
+Writes DIR/report.md (default RESULTS_DIR/report/) and its PNGs, from the runs there are (a results
+folder or a folder of records: `rce-bench archive`), reading them only:
+- per table with runs: the table (tables.to_markdown), success (20-episode rate where the runs
+  planned 20 episodes, else their one episode) and planning loss against the noise per model with
+  95% intervals (the success rate's binomial interval, the planning loss's bootstrap interval of
+  the mean) and the paper's success overlaid; its learning curves (train_log.csv, mean over the
+  seeds per noise level); its Figure 3 (bench.figures.figure3 into the report folder);
+- one verdict line per claim of the paper, from the Welch p-values of the table: RCE's planning
+  loss below E2C's at every noise level > 0, and RCE's success above E2C's there;
+- provenance: the commits, lock hashes and CPUs that made the runs, how many finished or failed.
+"""
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+import numpy as np
+
+from bench import rundirs, tables
+from bench.io import atomic_write, atomic_write_text
+
+TABLES = {"planar": "table1", "pendulum": "table2", "cartpole": "table3", "arm": "table4"}
+CLAIM_P = 0.05
+
+
+class ReportError(ValueError):
+    """Nothing to report on, or bad input; the message says what was found."""
+
+
+def _spec(name: str, profile: str):
+    from bench.config import compose
+
+    return tables.TableSpec.from_config(compose([f"experiment={name}", f"profile={profile}"]))
+
+
+def _profile_of(results_dir: Path, profile: str | None) -> str:
+    found = sorted({f.profile for f in rundirs.run_folders(results_dir)})
+    if profile:
+        if profile not in found:
+            raise ReportError(f"no runs of profile {profile!r} under {results_dir}; found: "
+                              f"{', '.join(found) or 'none'}")
+        return profile
+    if not found:
+        raise ReportError(f"no finished runs under {results_dir} (a results folder, or records: "
+                          "rce-bench archive)")
+    if len(found) > 1:
+        raise ReportError(f"runs of several profiles under {results_dir}: {', '.join(found)}; "
+                          "choose one with profile=NAME")
+    return found[0]
+
+
+def claim_verdicts(summary, spec) -> list[str]:
+    """The paper's claim at each noise level > 0 of the table, one line per metric: shown where
+    RCE is better than E2C at every such level with Welch p < CLAIM_P."""
+    lines = []
+    levels = [n for n in spec.noise if n > 0]
+    for metric, better, words in (("plan_loss", np.less, "RCE's planning loss below E2C's"),
+                                  ("success", np.greater, "RCE's success above E2C's")):
+        parts, shown = [], bool(levels)
+        for noise in levels:
+            rows = summary[summary["noise"] == noise].set_index("model")
+            if not {"rce", "e2c"} <= set(rows.index) or not rows.loc[["rce", "e2c"], "n_ok"].all():
+                parts.append(f"noise {noise:g}: no runs")
+                shown = False
+                continue
+            r, e, p = rows.loc["rce", f"{metric}_mean"], rows.loc["e2c", f"{metric}_mean"], rows.loc["rce", f"{metric}_p"]
+            ok = bool(better(r, e)) and math.isfinite(p) and p < CLAIM_P
+            shown &= ok
+            parts.append(f"noise {noise:g}: RCE {r:.3g} vs E2C {e:.3g}, Welch p "
+                         f"{'—' if not math.isfinite(p) else f'{p:.3g}'}")
+        tested = any(not p.endswith("no runs") for p in parts)
+        verdict = "shown" if shown else ("not shown" if tested else "not tested")
+        lines.append(f"- {words} at noise > 0: **{verdict}** "
+                     f"({'; '.join(parts) or 'no noise level > 0'})")
+    return lines
+
+
+def _replanned(results_dir: Path, spec) -> dict:
+    """{(model, noise): (k, n)} from runs that planned more than one episode (plan.episodes)."""
+    out: dict = {}
+    for folder in rundirs.run_folders(results_dir, env=spec.env, profile=spec.profile):
+        m = rundirs.read_metrics(folder.path) or {}
+        episodes = (m.get("episodes") or {}).get("success") or []
+        if m.get("status") == "ok" and len(episodes) > 1:
+            k, n = out.get((folder.model, folder.noise), (0, 0))
+            out[folder.model, folder.noise] = (k + int(sum(episodes)), n + len(episodes))
+    return out
+
+
+def plot_trend(summary, spec, path: Path) -> Path:
+    """Success and planning loss against the noise, per model, 95% intervals; the paper's success."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(10, 3.4))
+    axes = fig.subplots(1, 2)
+    styles = (("rce", "tab:red", -0.04), ("e2c", "tab:blue", 0.04), ("oracle", "0.25", 0.0),
+              ("random", "0.6", 0.0))
+    for model, colour, shift in styles:
+        rows = summary[summary["model"] == model].sort_values("noise")
+        if rows.empty or not rows["n_ok"].any():
+            continue
+        x = rows["noise"].to_numpy(float)
+        for ax, metric in zip(axes, ("success", "plan_loss")):
+            y = rows[f"{metric}_mean"].to_numpy(float)
+            label = tables.MODEL_LABELS.get(model, model)
+            if model not in spec.models:   # the reference rows: lines, no intervals
+                ax.plot(x, y, ls=":", marker=".", color=colour, label=label)
+                continue
+            low, high = rows[f"{metric}_ci_low"].to_numpy(float), rows[f"{metric}_ci_high"].to_numpy(float)
+            err = np.vstack([np.where(np.isfinite(low), y - low, 0), np.where(np.isfinite(high), high - y, 0)])
+            ax.errorbar(x + shift, y, yerr=np.clip(err, 0, None), marker="o", capsize=3,
+                        color=colour, label=label)
+            if metric == "success" and model in spec.models:
+                paper = rows["paper_success_mean"].to_numpy(float)
+                if np.isfinite(paper).any():
+                    ax.plot(x, paper, ls="--", marker="x", color=colour, alpha=0.6,
+                            label=f"{tables.MODEL_LABELS[model]}, paper")
+    axes[0].set(xlabel="noise σ", ylabel="success %", ylim=(-5, 105), title="Success (95% binomial)")
+    axes[1].set(xlabel="noise σ", ylabel="planning loss", title="Planning loss (95% bootstrap)")
+    axes[1].set_yscale("symlog", linthresh=1.0)
+    fig.legend(*axes[0].get_legend_handles_labels(), loc="center right", fontsize=7)
+    fig.suptitle(f"{spec.title} ({spec.env}, profile {spec.profile})", fontsize=10)
+    fig.tight_layout(rect=(0, 0, 0.84, 1))
+    atomic_write(path, lambda tmp: fig.savefig(tmp, format="png", dpi=110))
+    return path
+
+
+def plot_learning_curves(results_dir: Path, spec, path: Path) -> Path | None:
+    """The total training loss per epoch (train_log.csv), mean over the seeds, per model and noise."""
+    from matplotlib.figure import Figure
+
+    curves: dict = {}
+    for folder in rundirs.run_folders(results_dir, env=spec.env, profile=spec.profile):
+        log = folder.path / "train_log.csv"
+        if folder.model not in spec.models or not log.is_file():
+            continue
+        with log.open() as f:
+            rows = [r for r in csv.DictReader(f) if r.get("loss")]
+        if rows:
+            curves.setdefault((folder.model, folder.noise), []).append(
+                np.array([float(r["loss"]) for r in rows]))
+    if not curves:
+        return None
+    fig = Figure(figsize=(9, 3.2))
+    axes = fig.subplots(1, len(spec.models), squeeze=False)[0]
+    for ax, model in zip(axes, spec.models):
+        for (m, noise), runs in sorted(curves.items()):
+            if m != model:
+                continue
+            length = min(len(c) for c in runs)
+            ax.plot(np.mean([c[:length] for c in runs], 0), label=f"noise {noise:g} ({len(runs)} seeds)")
+        ax.set(title=tables.MODEL_LABELS[model], xlabel="epoch", ylabel="training loss")
+        ax.set_yscale("log")
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    atomic_write(path, lambda tmp: fig.savefig(tmp, format="png", dpi=110))
+    return path
+
+
+def provenance(results_dir: Path, profile: str) -> list[str]:
+    commits, locks, cpus, status = {}, {}, {}, {}
+    for folder in rundirs.run_folders(results_dir, profile=profile):
+        m = rundirs.read_metrics(folder.path) or {}
+        v = m.get("versions") or {}
+        for store, key in ((commits, "git"), (locks, "requirements_lock_sha256"), (cpus, "cpu")):
+            name = str(v.get(key) or "not recorded")
+            store[name] = store.get(name, 0) + 1
+        status[m.get("status", "unreadable")] = status.get(m.get("status", "unreadable"), 0) + 1
+    fmt = lambda d: ", ".join(f"{k[:16]} ({n})" for k, n in sorted(d.items(), key=lambda kv: -kv[1]))  # noqa: E731
+    return [f"- runs: {sum(status.values())} ({fmt(status)})", f"- commits: {fmt(commits)}",
+            f"- requirements.lock sha256: {fmt(locks)}", f"- CPUs: {fmt(cpus)}"]
+
+
+def report(results_dir: str | Path, profile: str | None = None, out: str | Path | None = None) -> Path:
+    from bench.figures import figure3
+
+    results_dir = Path(results_dir)
+    if not results_dir.is_dir():
+        raise ReportError(f"results folder {results_dir} does not exist")
+    profile = _profile_of(results_dir, profile)
+    out = Path(out) if out is not None else results_dir / "report"
+    out.mkdir(parents=True, exist_ok=True)
+    frame = tables.collect(results_dir)
+    lines = [f"# rce-bench report: {results_dir} (profile {profile})", "",
+             "Made by `rce-bench report` from the runs' metrics.json, train_log.csv and map cells alone.",
+             "Σ is the process-noise level (the paper's column); cells are mean ± std over the seeds;",
+             "success is the share of the planning episodes that reached the goal region and stayed.", ""]
+    verdicts = []
+    for env, name in TABLES.items():
+        if frame[(frame["env"] == env) & (frame["profile"] == profile)].empty:
+            continue
+        spec = _spec(name, profile)
+        summary = tables.summarise(frame, spec)
+        lines += [tables.to_markdown(summary, spec).replace("### ", "## ", 1), ""]
+        replanned = _replanned(results_dir, spec)
+        if replanned:
+            lines.append("Runs that planned several episodes: " + "; ".join(
+                f"{tables.MODEL_LABELS.get(m, m)} noise {n:g}: {k}/{total}"
+                for (m, n), (k, total) in sorted(replanned.items())) + ".")
+            lines.append("")
+        trend = plot_trend(summary, spec, out / f"{name}_{profile}_trend.png")
+        lines += [f"![success and planning loss against the noise]({trend.name})", ""]
+        curves = plot_learning_curves(results_dir, spec, out / f"{name}_{profile}_learning.png")
+        if curves:
+            lines += [f"![learning curves]({curves.name})", ""]
+        try:
+            fig = figure3(results_dir, env, out=out / f"figure3_{env}_{profile}.png", profile=profile)
+            lines += [f"![Figure 3]({fig.name})", ""]
+        except ValueError as err:
+            lines += [f"Figure 3: not drawn ({err})", ""]
+        claims = claim_verdicts(summary, spec)
+        verdicts += [f"{spec.name} ({env}):"] + claims
+        lines += ["The paper's claim:", *claims, ""]
+    if not verdicts:
+        raise ReportError(f"no runs of a table's env at profile {profile} under {results_dir}")
+    lines += ["## Verdicts", "", *verdicts, "", "## Provenance", "", *provenance(results_dir, profile), ""]
+    page = out / "report.md"
+    atomic_write_text(page, "\n".join(lines))
+    return page

@@ -1,0 +1,59 @@
+"""rce-bench report: one page of a results folder, its plots and the paper's claims' verdicts."""
+import json
+
+import pytest
+
+from bench import report
+from bench.cli import main
+from tests.test_tables import write_run
+
+
+def _grid(root, plan):
+    """Planar quick runs, seeds 0-4 at noise 0 and 1: plan[(model, noise)] = planning losses."""
+    for (model, noise), losses in plan.items():
+        for seed, loss in enumerate(losses):
+            run = write_run(root, model, noise, seed, (5.0 + seed, 7.0, loss, float(loss < 50)),
+                            episodes={"success": [float(loss < 50)] * 20})
+            (run / "train_log.csv").write_text("epoch,loss,seconds\n0,10.0,1\n1,5.0,2\n2,4.0,3\n")
+
+
+def test_the_page_holds_the_tables_plots_verdicts_and_provenance(tmp_path):
+    _grid(tmp_path, {("rce", 0): [20, 22, 21, 23, 24], ("e2c", 0): [30, 31, 29, 32, 30],
+                     ("rce", 1): [25, 26, 24, 25, 27], ("e2c", 1): [60, 62, 61, 63, 59],
+                     ("oracle", 0): [10] * 5, ("random", 0): [700] * 5})
+    page = report.report(tmp_path, out=tmp_path / "page")
+    text = page.read_text()
+    assert "## Table 1: RCE and E2C Comparison -- Planar System" in text
+    assert "Σ is the process-noise level" in text
+    for png in ("table1_quick_trend.png", "table1_quick_learning.png"):
+        assert f"]({png})" in text and (tmp_path / "page" / png).stat().st_size > 5000
+    # at noise 1 (the only level > 0 with runs of the grid's 1, 2, 5): RCE's loss 25.4 vs 61, p << 0.05
+    assert "- RCE's planning loss below E2C's at noise > 0: **not shown**" in text   # noise 2, 5: no runs
+    assert "noise 1: RCE 25.4 vs E2C 61, Welch p" in text
+    assert "RCE noise 0: 100/100" in text                   # the 20-episode successes, pooled
+    assert "- runs: 30 (ok (30))" in text and "## Verdicts" in text
+
+
+def test_a_claim_is_shown_only_where_rce_is_better_at_every_noise_level(tmp_path):
+    from bench.config import compose
+    from bench import tables
+
+    spec = tables.TableSpec.from_config(compose(["experiment=table1", "profile=quick"]))
+    spec = tables.TableSpec(**{**spec.__dict__, "noise": (0.0, 1.0)})
+    _grid(tmp_path, {("rce", 1): [25, 26, 24, 25, 27], ("e2c", 1): [60, 62, 61, 63, 59]})
+    summary = tables.summarise(tables.collect(tmp_path), spec)
+    plan, success = report.claim_verdicts(summary, spec)
+    assert plan.startswith("- RCE's planning loss below E2C's at noise > 0: **shown**")
+    assert success.startswith("- RCE's success above E2C's at noise > 0: **shown**")
+    (tmp_path / "more").mkdir()
+    _grid(tmp_path / "more", {("rce", 1): [60, 62, 61, 63, 59], ("e2c", 1): [25, 26, 24, 25, 27]})
+    summary = tables.summarise(tables.collect(tmp_path / "more"), spec)
+    assert "**not shown**" in report.claim_verdicts(summary, spec)[0]
+
+
+def test_bad_input_is_exit_2(tmp_path, capsys):
+    assert main(["report", str(tmp_path / "nowhere")]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    assert main(["report", str(tmp_path)]) == 2
+    assert "no finished runs" in capsys.readouterr().err
+    assert main(["report"]) == 2
