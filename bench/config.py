@@ -235,7 +235,8 @@ def check_override_values(overrides: list[str]) -> None:
     expected). Sweep syntax (a,b / range(...) / ${...}) is left to Hydra."""
     for item in overrides:
         key, sep, value = item.partition("=")
-        if not sep or key.startswith(("+", "~", "hydra.")) or key in GROUPS or key == "experiment":
+        if (not sep or key.startswith(("+", "~", "hydra.", "hydra/")) or "/" in key
+                or key in GROUPS or key == "experiment"):
             continue
         if any(c in value for c in ",()${}[]") or value in ("null", "None"):
             continue

@@ -29,15 +29,15 @@ from bench import rundirs
 # - smoke: measured sweeps (make table1..table4 PROFILE=smoke);
 # - quick planar: measured (the Table 1 quick sweep of 2026-12-16, 80 runs: rce 371 s, e2c 301 s
 #   per run, train + plan + data; the blur curriculum's first epochs cost twice a sharp epoch);
-# - quick pendulum: measured (RCE seeds 1-4, 2026-12-16: 21 min per run at 2 jobs); cartpole, arm:
-#   planar's x the ratio of `make bench` training throughputs at batch 32 and the sample counts
-#   (x ~170 and ~1500: the conv nets of cartpole and arm on 80x80 and 128x128 frames are what a
-#   GPU is for);
-# - paper planar: measured (RCE seeds 0-4, 12-19 min per run on 1 thread); the other envs quick x 5
-#   (500 epochs instead of 100), estimates, not measurements.
+# - quick pendulum: measured (RCE seeds 1-4, 2026-12-16: 21 min per run at 2 jobs); cartpole, arm
+#   at their quick sizes (conf/env_profile/): one epoch of E2C timed beside two other runs on the
+#   AMD EPYC (2026-12-18: cart-pole 62 s, arm 164 s per epoch) x their epochs, plus data and planning;
+#   the pilot's finished runs replace these (docs/results/table3.md, table4.md);
+# - paper planar: measured (RCE seeds 0-4, 12-19 min per run on 1 thread); the other envs x 5 of
+#   their runs at the paper's sizes for 100 epochs (500 epochs instead), estimates, not measurements.
 LEARNED_SECONDS = {
     "smoke": {"planar": 1.0, "pendulum": 2.0, "cartpole": 10.0, "arm": 35.0},
-    "quick": {"planar": 335.0, "pendulum": 1270.0, "cartpole": 25000.0, "arm": 110000.0},
+    "quick": {"planar": 335.0, "pendulum": 1270.0, "cartpole": 700.0, "arm": 1200.0},
     "paper": {"planar": 950.0, "pendulum": 3500.0, "cartpole": 125000.0, "arm": 550000.0},
 }
 # Training under precision=bf16 against fp32, per env (1 on the MLP domains: planar and pendulum

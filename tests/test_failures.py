@@ -94,11 +94,11 @@ def test_the_eta_exists_after_the_first_batch(monkeypatch):
 
 
 def test_a_run_says_what_it_will_do_and_about_how_long_before_any_work(tmp_path, capsys):
-    cfg = compose(["model=e2c", "env=cartpole", "noise=2", "profile=quick", "threads=2",
+    cfg = compose(["model=e2c", "env=cartpole", "noise=2", "profile=paper", "threads=2",
                    f"results_dir={tmp_path}"])
     line = run_plan_line(cfg)
-    assert line.startswith("cartpole e2c noise=2 seed=0 profile=quick: 15000 samples, 100 epochs,")
-    assert re.search(r"about \d+h\d\dm on cpu \(2 threads\); profile=smoke for a check, "
+    assert line.startswith("cartpole e2c noise=2 seed=0 profile=paper: 15000 samples, 500 epochs,")
+    assert re.search(r"about \d+d\d+h on cpu \(2 threads\); profile=smoke for a check, "
                      r"device=cuda on a GPU$", line), line
     assert main(["run", "model=random", *SMOKE, f"results_dir={tmp_path}"]) == 0
     out = capsys.readouterr().out.splitlines()
