@@ -109,7 +109,7 @@ class LatentModel(nn.Module):
             mu0, mu_more, logvar_more = mu[:n], mu[n:], logvar[n:]
         mu_more, logvar_more = (t.unflatten(0, (n, more)) for t in (mu_more, logvar_more))
         z = self.step(mu0, batch["u"])                         # z_hat_{t+1}
-        nll = torch.zeros(n, device=z.device)
+        nll = torch.zeros(n, device=z.device, dtype=z.dtype)
         for k in range(more):
             z = self.step(z, u_more[:, k])                     # z_hat_{t+k+2}
             nll = nll - log_prob_diag(z, mu_more[:, k], logvar_more[:, k])

@@ -17,6 +17,7 @@ from rce.linalg import rank_one_apply, rank_one_inverse
 from rce.networks import (
     build_decoder,
     build_encoder,
+    in_param_dtype,
     linear_params_size,
     mlp,
     scaled,
@@ -39,7 +40,7 @@ class BackwardEncoder(nn.Module):
         self.head = mlp([l1 + l2, l3, 2 * n_z])
 
     def forward(self, x: Tensor, z_next: Tensor) -> tuple[Tensor, Tensor]:
-        out = self.head(torch.cat([self.from_x(x), self.from_z(z_next)], dim=-1)).float()
+        out = in_param_dtype(self.head(torch.cat([self.from_x(x), self.from_z(z_next)], dim=-1)), self)
         return out[:, : self.n_z], bounded_logvar(out[:, self.n_z :])
 
 
@@ -56,7 +57,7 @@ class LinearizationNet(nn.Module):
         self.net = mlp([n_z + n_u, l5, l6, linear_params_size(n_z, n_u)])
 
     def forward(self, z: Tensor, u: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor]:
-        out = self.net(torch.cat([z, u], -1)).float()     # softplus in fp32 under bf16 autocast
+        out = in_param_dtype(self.net(torch.cat([z, u], -1)), self)   # softplus in fp32 under bf16
         w, r, B, c = split_linear_params(out, self.n_z, self.n_u)
         return nn.functional.softplus(w), nn.functional.softplus(r), B, c
 

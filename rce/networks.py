@@ -42,8 +42,16 @@ class GaussianEncoder(nn.Module):
         self.n_z = n_z
 
     def forward(self, x: Tensor) -> tuple[Tensor, Tensor]:
-        out = self.body(x).float()      # under bf16 autocast: the log-variance bound in fp32
+        out = in_param_dtype(self.body(x), self)   # under bf16 autocast: the bound in fp32
         return out[:, : self.n_z], bounded_logvar(out[:, self.n_z :])
+
+
+def in_param_dtype(out: Tensor, module: nn.Module) -> Tensor:
+    """`out` in the dtype of the module's parameters: under bf16 autocast the outputs come back
+    to the parameters' float32 (the log-variance bound, the softplus), and a float64 model stays
+    float64 (gradient checks in double precision)."""
+    dtype = next(module.parameters()).dtype
+    return out if out.dtype == dtype else out.to(dtype)
 
 
 class BernoulliDecoder(nn.Module):

@@ -156,3 +156,28 @@ def test_rollout_term_is_the_models_own_open_loop_prediction(cls):
         for net in (transition, model.encoder):
             assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in net.parameters())
         assert (x_more.grad is not None and x_more.grad.abs().sum() > 0) == (targets == "trained")
+
+
+@pytest.mark.parametrize("name", ["rce", "e2c"])
+def test_each_model_trains_a_float64_step(name):
+    """The models are dtype-generic: model.double() trains in float64 (gradient checks in double
+    precision, as PCC-pytorch runs by default), its loss and gradients float64 throughout."""
+    from bench.cli import compose
+    from bench.data import load_or_generate
+    from bench.domains import domain_of
+    from bench.models import build_model
+    from bench.train import make_optimizer, train_step
+
+    cfg = compose([f"model={name}", "env=planar", "profile=smoke"])
+    domain = domain_of(cfg, 0.0)
+    torch.manual_seed(0)
+    model = build_model(cfg, domain, torch.device("cpu")).double().train()
+    data = load_or_generate(domain, 16, 0, "train", None)
+    batch = {k: v.double() for k, v in data.batch(torch.arange(16), torch.device("cpu")).items()}
+    opt = make_optimizer(model.parameters(), lr=1e-3, weight_decay=0.0, device=torch.device("cpu"))
+    loss, terms = train_step(model.loss, opt, batch)
+    assert loss.dtype == torch.float64 and torch.isfinite(loss)
+    assert all(p.dtype == torch.float64 for p in model.parameters())
+    z, logvar = model.encode(batch["x"])
+    A, B, c = model.linearize(z, batch["u"])
+    assert z.dtype == logvar.dtype == A.dtype == B.dtype == c.dtype == torch.float64
