@@ -101,8 +101,9 @@ def planning_generator(run: LoadedRun) -> torch.Generator:
 
     The runner seeds one generator with the run's seed, lets the trainer draw one permutation of
     the training set per epoch from it, then hands it to the policy (the iLQR's random initial
-    actions). A checkpoint that saved the state (key "plan_generator") is used as it is; else
-    the trainer's draws are replayed.
+    actions). The runner saves that state in the final checkpoint (key "plan_generator", since
+    2026-12-18) and it is used as it is; for a checkpoint made before, the trainer's draws are
+    replayed (one permutation of the training set per epoch).
     """
     generator = torch.Generator().manual_seed(int(run.cfg.seed))
     if run.checkpoint is None:

@@ -315,7 +315,10 @@ def _evaluate(run: _Run, result) -> None:
     metrics.update(prediction_losses(run.model, test_set, run.device))
     metrics["latent_r2"] = linear_r2(latent_means(run.model, test_set, run.device), torch.as_tensor(
         domain.regression_features(test_set.s.numpy())))  # (cos, sin) for angles
-    save_checkpoint(checkpoint_path(run.stage), result.final_state)
+    # the planner's generator as the policy will find it (after the trainer's draws): a replay
+    # of the planning episode starts from it, without re-running the trainer's draws
+    save_checkpoint(checkpoint_path(run.stage), {**result.final_state,
+                                                 "plan_generator": run.generator.get_state()})
 
 
 def _plan_run(run: _Run) -> None:

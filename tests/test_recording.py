@@ -277,3 +277,17 @@ def test_domains_without_a_map_of_their_own_get_a_fixed_draw_coloured_by_two_coo
     colors = map_colors(Plain(), s)
     assert colors.shape == (64, 3) and colors.min() >= 0 and colors.max() <= 1
     assert len(np.unique(colors.round(3), axis=0)) > 32
+
+
+def test_the_planners_generator_is_saved_with_the_run_and_old_checkpoints_replay_the_draws(finished_run):
+    """The final checkpoint holds the planner's generator state; it equals the state the trainer's
+    draws lead to, which is how a checkpoint made before (without it) is still replayed."""
+    from bench.replay import planning_generator
+
+    run = load_run(finished_run)
+    assert "plan_generator" in run.checkpoint
+    saved = planning_generator(run).get_state()
+    del run.checkpoint["plan_generator"]                 # a checkpoint of before 2026-12-18
+    assert torch.equal(planning_generator(run).get_state(), saved)
+    fresh = torch.Generator().manual_seed(0).get_state()
+    assert not torch.equal(saved, fresh)                 # the trainer did draw from it
