@@ -134,7 +134,7 @@ def plot_learning_curves(results_dir: Path, spec, path: Path) -> Path | None:
 
     curves: dict = {}
     for folder in rundirs.run_folders(results_dir, env=spec.env, profile=spec.profile):
-        log = folder.path / "train_log.csv"
+        log = folder.path / rundirs.TRAIN_LOG
         if folder.model not in spec.models or not log.is_file():
             continue
         with log.open() as f:

@@ -3,12 +3,13 @@ import numpy as np
 import torch
 from omegaconf import OmegaConf
 
+from bench.config import PlanConfig
 from bench.domains import build_domain
 from bench.domains.base import success_from_trajectory
 from bench.episodes import planning_loss, run_episodes
 from bench.policies import OracleMPCPolicy, RandomPolicy
 
-PLAN = OmegaConf.create({"latent_q": 1.0, "latent_r": 0.01, "final_weight": 1.0, "jacobian": "model"})
+PLAN = OmegaConf.structured(PlanConfig)   # the schema's planner defaults
 
 
 def test_success_is_reached_by_T_and_inside_at_T():
