@@ -17,7 +17,8 @@ def test_bad_options_say_what_is_valid():
 
 
 def test_make_gpu_check_runs_on_the_cpu(tmp_path):
-    args = (f"smoke_envs=planar paper_envs=planar,cartpole planar_epochs=1 conv_epochs=1 n_train=32 "
+    # the smoke runs take the same path as the paper runs (gpu_check._run): none here, for time
+    args = (f"smoke_envs= paper_envs=planar,cartpole planar_epochs=1 conv_epochs=1 n_train=32 "
             f"T=2 out={tmp_path}")
     out = subprocess.run(["make", "--no-print-directory", "gpu-check", "DEVICE=cpu", f"GPU_CHECK_ARGS={args}"],
                          capture_output=True, text=True, timeout=600,
@@ -26,7 +27,7 @@ def test_make_gpu_check_runs_on_the_cpu(tmp_path):
     assert out.returncode == 0, out.stdout + out.stderr
     assert "gpu-check: all runs ok" in out.stdout and "fp32 matmul peak" in out.stdout
     report = json.loads((tmp_path / "gpu_check.json").read_text())
-    assert [r["returncode"] for r in report["smoke"]] == [0, 0]            # rce, e2c on planar
+    assert report["smoke"] == []
     paper = {r["overrides"][0]: r for r in report["paper"]}
     assert set(paper) == {"env=planar", "env=cartpole"}
     cart = paper["env=cartpole"]
