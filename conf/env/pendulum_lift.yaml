@@ -10,3 +10,8 @@ defaults:
 name: pendulum_lift
 physics:
   action_limit: 6.5
+  # `rce-bench calibrate experiment=table2 env=pendulum_lift` (quick, seeds 0-19, 2026-12-18):
+  # oracle / random successes of 20 at noise 0, 1, 2: 20 / 1, 20 / 0, 20 / 3 for kappa 0 to 3
+  # (kappa 4: 20 / 4 at noise 2), so kappa 0 as the pendulum's; the random policy now lifts in a
+  # few episodes (results/reference/calibration/pendulum_lift.md)
+  goal_kappa: 0.0
