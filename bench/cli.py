@@ -162,6 +162,7 @@ def cmd_table(args: list[str]) -> int:
             raise UsageError(f"unknown table {name!r}; valid: {', '.join(valid)}")
     for name in names:
         spec, results_dir = _table_spec(name, overrides)
+        _existing_results(Path(results_dir))
         try:
             result = tables.build(spec, results_dir, ci="--ci" in options)
         except ValueError as err:
@@ -169,6 +170,13 @@ def cmd_table(args: list[str]) -> int:
         print(result.markdown)
         print(result.summary_line(), flush=True)
     return 0
+
+
+def _existing_results(results_dir: Path) -> None:
+    """A results folder to read from must exist (a typo would otherwise write empty output)."""
+    if not results_dir.is_dir():
+        raise UsageError(f"results folder {str(results_dir)!r} does not exist; give "
+                         f"results_dir=PATH of a folder with runs (or records: rce-bench archive)")
 
 
 def _table_spec(name: str, overrides: list[str]):
@@ -299,9 +307,10 @@ def cmd_figure(args: list[str]) -> int:
     if "profile" in opts and opts["profile"] not in group_options("profile"):
         raise UsageError(f"unknown profile {opts['profile']!r}; valid: "
                          f"{', '.join(group_options('profile'))}")
+    results_dir = _Path(opts.get("results_dir", "results"))
+    _existing_results(results_dir)
     try:
-        out = figure3(_Path(opts.get("results_dir", "results")), envs[0],
-                      profile=opts.get("profile"))
+        out = figure3(results_dir, envs[0], profile=opts.get("profile"))
     except ValueError as err:
         raise UsageError(str(err)) from None
     print(out)

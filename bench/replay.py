@@ -159,8 +159,12 @@ def _run_dir_from_args(args: list[str]) -> Path:
         raise UsageError("give a run directory (results/runs/<profile>/<env>/<model>/noise=<n>/"
                          "seed=<s>) or the run's overrides (model=rce env=planar noise=2 seed=0 ...)")
     key = args[0].partition("=")[0]
-    if len(args) == 1 and ("=" not in args[0] or "/" in key or Path(args[0]).exists()):
-        return Path(args[0])   # run paths have "=" in them too (noise=0/seed=0)
+    if "=" not in args[0] or "/" in key or Path(args[0]).exists():
+        # a run folder (its path has "=" in it too: noise=0/seed=0), which says everything
+        if len(args) > 1:
+            raise UsageError(f"{args[0]} is a run folder, which names the run alone: drop "
+                             f"{' '.join(args[1:])} (or give the run's overrides instead of a folder)")
+        return Path(args[0])
     return rundirs.existing_run_of(compose(args))
 
 

@@ -35,6 +35,7 @@ RATES = ("success", "success_strict", "success_clean", "reached")  # fractions o
 PERCENT = RATES + ("time_in_goal",)                               # shown x 100
 TIDY_METRICS = SUMMARY_METRICS + ("latent_r2", "train_seconds", "plan_seconds", "data_seconds",
                                   "episodes")
+RECORD_KEYS = ("env", "model", "noise", "seed")   # what a metrics.json must hold to be tabled
 TIDY_COLUMNS = ["env", "model", "noise", "seed", "profile", "precision", "status", "rules", "run",
                 "metric", "value"]
 TITLES = {"recon_loss": "Reconstruction loss", "pred_loss": "Prediction loss",
@@ -81,6 +82,10 @@ def collect(results_dir: str | Path) -> pd.DataFrame:
             m = rundirs.load_metrics(run)
         except (OSError, ValueError) as err:
             log.warning("skipping %s: unreadable metrics.json (%s)", run, err)
+            continue
+        missing = [k for k in RECORD_KEYS if k not in m] if isinstance(m, dict) else list(RECORD_KEYS)
+        if missing:
+            log.warning("skipping %s: its metrics.json lacks %s", run, ", ".join(missing))
             continue
         for metric in TIDY_METRICS:
             value = episode_count(m) if metric == "episodes" else m.get(metric)

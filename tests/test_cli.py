@@ -164,3 +164,11 @@ def test_help_on_every_command_prints_its_usage_and_exits_0(command):
     assert out.returncode == 0, out.stderr
     assert out.stdout.startswith("usage:") and f"rce-bench {command}" in out.stdout
     assert "Traceback" not in out.stderr and "LexerNoViableAltException" not in out.stdout + out.stderr
+
+
+@pytest.mark.parametrize("command", [["table", "table1"], ["figure3", "planar"]])
+def test_a_missing_results_folder_is_exit_2_and_writes_nothing(tmp_path, command):
+    missing = tmp_path / "no_such_results"
+    out = rce_bench(*command, f"results_dir={missing}")
+    assert out.returncode == 2 and f"results folder '{missing}' does not exist" in out.stderr
+    assert not missing.exists()

@@ -183,6 +183,9 @@ def test_record_and_view_reject_what_is_not_a_finished_run(finished_run, tmp_pat
         cmd_record([str(tmp_path)])
     with pytest.raises(UsageError, match="run directory"):
         cmd_record([])
+    # a run folder's path holds "=" (noise=0/seed=0): it is a folder, never an override
+    with pytest.raises(UsageError, match="is a run folder, which names the run alone: drop results_dir=X"):
+        cmd_record([str(finished_run), "results_dir=X"])
     broken = tmp_path / "runs" / "smoke" / "planar" / "rce" / "noise=0" / "seed=0"
     shutil.copytree(finished_run, broken)
     (broken / "checkpoint.pt").write_bytes(b"not a checkpoint")

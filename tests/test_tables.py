@@ -373,3 +373,16 @@ def test_table_command_ci_option(tmp_path, capsys):
     assert code == 0 and "| 11.0 ± 1.0 |" in out and "[29, 100]" not in out
     code, out, err = rce_bench(capsys, "table", "table1", "--cis", f"results_dir={tmp_path}")
     assert code == 2 and "unknown option '--cis' of rce-bench table; valid: --ci" in err
+
+
+def test_a_record_without_its_keys_is_skipped_with_one_warning_naming_it(tmp_path, caplog):
+    import logging
+
+    write_run(tmp_path, "rce", 0, 0, (1.0, 2.0, 3.0, 1.0))
+    bad = write_run(tmp_path, "e2c", 0, 0, (1.0, 2.0, 3.0, 1.0))
+    (bad / "metrics.json").write_text(json.dumps({"status": "ok", "plan_loss": 3.0}))
+    with caplog.at_level(logging.WARNING, logger="bench.tables"):
+        frame = collect(tmp_path)
+    assert set(frame["model"]) == {"rce"}
+    warnings = [r.getMessage() for r in caplog.records]
+    assert len(warnings) == 1 and str(bad) in warnings[0] and "lacks env, model, noise, seed" in warnings[0]
