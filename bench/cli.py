@@ -370,6 +370,7 @@ def main(argv: list[str] | None = None) -> int:
         print(USAGE)
         print(f"commands: {', '.join(COMMANDS)}")
         return 0 if args else 2
+    _on_sigterm_raise()
     command = COMMANDS.get(args[0])
     if command is not None and any(a in ("-h", "--help") for a in args[1:]):
         print(command_usage(args[0]))
@@ -382,9 +383,13 @@ def main(argv: list[str] | None = None) -> int:
     except UsageError as err:
         print(f"rce-bench: error: {err}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("rce-bench: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as err:
+        terminated = isinstance(err, Terminated)
+        resume = (" A run keeps its last checkpoint in its seed=<s>.partial/ folder: the same "
+                  "command resumes it." if args[0] in ("run", "sweep") else "")
+        print(f"rce-bench: {'terminated (SIGTERM)' if terminated else 'interrupted'}.{resume}",
+              file=sys.stderr)
+        return 143 if terminated else 130
     except Exception as err:  # noqa: BLE001 - an internal error: one paragraph, traceback to a file
         if os.environ.get("HYDRA_FULL_ERROR") == "1" or os.environ.get("RCE_BENCH_DEBUG") == "1":
             raise
@@ -408,6 +413,21 @@ def command_usage(name: str) -> str:
                      "profile, experiment; `rce-bench list` names them), e.g. model=e2c env=cartpole "
                      "noise=2 seed=3 profile=smoke plan.episodes=20.")
     return "usage:\n" + "\n".join(lines)
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where the process is (as Ctrl-C raises KeyboardInterrupt), so that the
+    same clean-up runs and one line says how to go on."""
+
+
+def _on_sigterm_raise() -> None:
+    import signal
+    import threading
+
+    if threading.current_thread() is threading.main_thread():
+        def handler(signum, frame):
+            raise Terminated()
+        signal.signal(signal.SIGTERM, handler)
 
 
 DEBUG_SWITCH = "HYDRA_FULL_ERROR=1"

@@ -172,3 +172,24 @@ def test_a_missing_results_folder_is_exit_2_and_writes_nothing(tmp_path, command
     out = rce_bench(*command, f"results_dir={missing}")
     assert out.returncode == 2 and f"results folder '{missing}' does not exist" in out.stderr
     assert not missing.exists()
+
+
+def test_sigterm_during_a_run_says_the_same_command_resumes(tmp_path):
+    import signal
+    import time
+
+    cmd = [sys.executable, "-m", "bench.cli", "run", "model=rce", "env=planar", "profile=smoke",
+           "profile.epochs=400", "checkpoint_every=1", "progress=false", f"results_dir={tmp_path}"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, "MUJOCO_GL": "egl"})
+    partial = tmp_path / "runs" / "smoke" / "planar" / "rce" / "noise=0" / "seed=0.partial"
+    deadline = time.time() + 120
+    while not (partial / "checkpoint.pt").exists() and time.time() < deadline:
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 143, err
+    assert err.strip().splitlines()[-1] == ("rce-bench: terminated (SIGTERM). A run keeps its last "
+                                            "checkpoint in its seed=<s>.partial/ folder: the same "
+                                            "command resumes it.")
+    assert (partial / "checkpoint.pt").exists()
