@@ -91,12 +91,14 @@ class TrainProgress:
     """A training loop's progress, counted in batches, so that an ETA exists from the first
     batches and not only after the first epoch (a cart-pole epoch takes minutes on 2 CPUs).
 
-    On a terminal (and with progress on) a tqdm bar; without one, a log line at most every
-    `interval` seconds: epoch, batch, running loss, elapsed, ETA. The running loss is read from
+    On a terminal (and with progress on) a tqdm bar; without one, a first log line after
+    `first_line` seconds, then one at most every `interval` seconds: epoch, batch, running loss,
+    elapsed, ETA. The running loss is read from
     the device only when a line is written.
     """
 
     interval = 60.0          # seconds between log lines without a terminal
+    first_line = 10.0        # ... and the first one this soon (then the ETA exists)
 
     def __init__(self, desc: str, epochs: int, batches_per_epoch: int, first_epoch: int = 0,
                  progress: bool = True):
@@ -120,7 +122,8 @@ class TrainProgress:
             self.bar.update(1)
             return
         now = time.perf_counter()
-        if now - self.last_line >= self.interval:
+        first = self.last_line == self.start and now - self.start >= self.first_line
+        if first or now - self.last_line >= self.interval:
             self.last_line = now
             self.line(epoch, running_loss(), now)
 

@@ -104,3 +104,19 @@ def test_a_run_says_what_it_will_do_and_about_how_long_before_any_work(tmp_path,
     out = capsys.readouterr().out.splitlines()
     assert out[0].startswith("planar random noise=0 seed=0 profile=smoke: ")
     assert "planning steps on the true system, about" in out[0]
+
+
+def test_without_a_terminal_the_first_progress_line_comes_within_10_s(monkeypatch, caplog):
+    """A line after the first 10 s (not after the first minute), then one a minute."""
+    import logging
+
+    now = [0.0]
+    monkeypatch.setattr("bench.train.time.perf_counter", lambda: now[0])
+    meter = TrainProgress("train", epochs=100, batches_per_epoch=50, progress=False)
+    with caplog.at_level(logging.INFO, logger="bench.train"):
+        for t in (3.0, 9.0, 10.5, 30.0, 69.0, 71.0):
+            now[0] = t
+            meter.batch(0, lambda: 1.0)
+    times = [r.getMessage() for r in caplog.records if r.getMessage().startswith("train: ")]
+    assert len(times) == 2                              # at 10.5 s, then at 71 s (60 s later)
+    assert "batch 3/50" in times[0] and "elapsed 10s" in times[0] and "batch 6/50" in times[1]
