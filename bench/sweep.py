@@ -56,6 +56,11 @@ REFERENCE_SECONDS = {
 REFERENCE_MODELS = ("oracle", "random")
 PLANAR_T = 40
 STARTUP_SECONDS = 10.0   # a sweep's workers importing torch and mujoco (2-core machine, measured)
+# what a run costs beyond its train, plan and data seconds (the figures above): the Hydra job's
+# compose, the run's checks, its files, the recording and PNG. `make table1 PROFILE=smoke`, 32 runs
+# at 2 jobs, took 103 s where the estimate from their own seconds was 23 (measured when the
+# frictions issue was filed): ~5.5 s a run
+RUN_OVERHEAD_SECONDS = 5.5
 
 
 @dataclass(frozen=True)
@@ -102,7 +107,7 @@ class Plan:
         """Wall time of the runs still to do, with `parallel` of them at once."""
         if not self.todo:
             return 0.0
-        seconds = [self.seconds_per_run[r.model] for r in self.todo]
+        seconds = [self.seconds_per_run[r.model] + RUN_OVERHEAD_SECONDS for r in self.todo]
         at_once = max(1, min(self.parallel, len(seconds)))
         return STARTUP_SECONDS + max(sum(seconds) / at_once, max(seconds))
 

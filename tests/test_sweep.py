@@ -211,3 +211,12 @@ def test_estimate_times_runs_of_the_precision_the_sweep_trains_in(tmp_path):
     assert sweep.rough_seconds(cartpole, "rce", "bf16") == pytest.approx(
         sweep.rough_seconds(cartpole, "rce") / sweep.BF16_SPEEDUP["cartpole"])
     assert sweep.estimate_precision(cfg("precision=auto")) in ("fp32", "bf16")
+
+
+def test_the_estimate_counts_each_runs_start_up_beside_its_own_seconds():
+    from bench.sweep import RUN_OVERHEAD_SECONDS, STARTUP_SECONDS, Plan, RunKey
+
+    runs = [RunKey("planar", "oracle", 0.0, s) for s in range(8)]
+    plan = Plan(name="t", env="planar", profile="smoke", results_dir="r", runs=runs)
+    plan.seconds_per_run, plan.parallel = {"oracle": 1.0}, 2
+    assert plan.estimate_seconds() == pytest.approx(STARTUP_SECONDS + 8 * (1.0 + RUN_OVERHEAD_SECONDS) / 2)
