@@ -315,10 +315,22 @@ def _cell(mean: float, std: float, metric: str, paper: bool = False,
     return text
 
 
+SIGNIFICANT = 0.05   # a Welch p below it is marked with a *
+
+
 def _p(p: float) -> str:
     if not math.isfinite(p):
         return DASH
-    return "<0.001" if p < 0.001 else f"{p:.3f}"
+    return ("<0.001" if p < 0.001 else f"{p:.3f}") + ("*" if p < SIGNIFICANT else "")
+
+
+# The paper's planning losses are not shown beside ours: it does not state its Q and R, so
+# absolute planning losses are not comparable (docs/design.md, Planning cost); the rest are.
+NOT_COMPARABLE = ("plan_loss",)
+
+
+def _with_paper(metric: str, paper: bool) -> bool:
+    return paper and metric not in NOT_COMPARABLE
 
 
 def _seeds(row) -> str:
@@ -328,7 +340,8 @@ def _seeds(row) -> str:
 
 def header(metrics: tuple[str, ...], paper: bool) -> list[str]:
     """The column titles: Σ, model, seeds, then each metric [and the paper's value]."""
-    return ["Σ", "model", "seeds"] + [x for m in metrics for x in (TITLES[m], "paper")[:1 + paper]]
+    return ["Σ", "model", "seeds"] + [x for m in metrics
+                                       for x in (TITLES[m], "paper")[:1 + _with_paper(m, paper)]]
 
 
 def table_rows(summary: pd.DataFrame, spec: TableSpec, metrics: tuple[str, ...] = METRICS,
@@ -345,7 +358,7 @@ def table_rows(summary: pd.DataFrame, spec: TableSpec, metrics: tuple[str, ...] 
                             else (math.nan, math.nan))
                 cells.append(_cell(row[f"{metric}_mean"], row[f"{metric}_std"], metric,
                                    ci=interval))
-                if paper:
+                if _with_paper(metric, paper):
                     cells.append(_cell(row[f"paper_{metric}_mean"], row[f"paper_{metric}_std"],
                                        metric, True) if row["role"] == "compared" else "")
             lines.append(cells)
@@ -353,7 +366,7 @@ def table_rows(summary: pd.DataFrame, spec: TableSpec, metrics: tuple[str, ...] 
                 first, second = (MODEL_LABELS.get(m, m) for m in spec.models[:2])
                 p_row = [noise_label(noise), f"Welch p, {first} vs {second}", ""]
                 for metric in metrics:
-                    p_row += [_p(row[f"{metric}_p"])] + [""] * paper
+                    p_row += [_p(row[f"{metric}_p"])] + [""] * _with_paper(metric, paper)
                 lines.append(p_row)
     return lines
 
@@ -371,14 +384,15 @@ INTERVALS = (f"[low, high]: 95% intervals; of a mean, BCa bootstrap over the see
 
 
 def note(spec: TableSpec, summary: pd.DataFrame, ci: bool = False) -> str:
+    """The caption (under 300 characters without the intervals' note and the rule set, which
+    follow it): what a cell is; the details are in docs/design.md, Tables."""
     c = counts(summary)
     return (f"{spec.env}, profile {spec.profile}, seeds 0..{spec.seeds - 1}: {c['ok']}/"
-            f"{c['expected']} runs finished, {c['failed']} failed, {c['missing']} missing. Cells: "
-            f"mean ± std (ddof 1) over the seeds that finished with status ok; failed seeds are "
-            f"counted in the seeds column, never averaged in; success: % of those runs' episodes "
-            f"that succeeded; Welch p: two-sided, unequal variances. paper: the paper's Table "
-            f"{spec.table} (20 runs); absolute planning losses depend on each implementation's Q "
-            f"and R (docs/design.md). Rules: {summary['rules'].iloc[0]}." + (f" {INTERVALS}" if ci else ""))
+            f"{c['expected']} runs finished, {c['failed']} failed, {c['missing']} missing. Σ: "
+            f"process-noise level. Cells: mean ± std over finished seeds; success: % of episodes; "
+            f"paper: its Table {spec.table} (planning losses not comparable); * Welch p < "
+            f"{SIGNIFICANT:g}. Rules: "
+            f"{summary['rules'].iloc[0]}." + (f" {INTERVALS}" if ci else ""))
 
 
 def goal_note(ci: bool = False) -> str:
@@ -417,15 +431,16 @@ def _tex(text: str) -> str:
 
 def _latex_table(summary: pd.DataFrame, spec: TableSpec, metrics: tuple[str, ...], paper: bool,
                  caption: str, label: str) -> list[str]:
-    span = 2 if paper else 1
-    heads = " & ".join(rf"\multicolumn{{{span}}}{{c}}{{{_tex(TITLES[m])}}}" for m in metrics)
-    rules = " ".join(rf"\cmidrule(lr){{{4 + span * i}-{3 + span * (i + 1)}}}"
-                     for i in range(len(metrics)))
+    spans = [1 + _with_paper(m, paper) for m in metrics]
+    heads = " & ".join(rf"\multicolumn{{{s}}}{{c}}{{{_tex(TITLES[m])}}}" for m, s in zip(metrics, spans))
+    starts = [4 + sum(spans[:i]) for i in range(len(metrics))]
+    rules = " ".join(rf"\cmidrule(lr){{{a}-{a + s - 1}}}" for a, s in zip(starts, spans))
     lines = [r"\begin{table*}[t]", r"\centering\small", rf"\caption{{{_tex(caption)}}}",
-             rf"\label{{{label}}}", r"\begin{tabular}{c l c " + "r " * span * len(metrics) + "}",
+             rf"\label{{{label}}}", r"\begin{tabular}{c l c " + "r " * sum(spans) + "}",
              r"\toprule", rf"$\Sigma$ & model & seeds & {heads} \\", rules]
     if paper:
-        lines.append(" & & & " + " & ".join(["ours & paper"] * len(metrics)) + r" \\")
+        lines.append(" & & & " + " & ".join("ours & paper" if s == 2 else "ours" for s in spans)
+                     + r" \\")
     lines.append(r"\midrule")
     previous = None
     for cells in table_rows(summary, spec, metrics, paper, ci=True):

@@ -386,3 +386,19 @@ def test_a_record_without_its_keys_is_skipped_with_one_warning_naming_it(tmp_pat
     assert set(frame["model"]) == {"rce"}
     warnings = [r.getMessage() for r in caplog.records]
     assert len(warnings) == 1 and str(bad) in warnings[0] and "lacks env, model, noise, seed" in warnings[0]
+
+
+def test_the_caption_is_short_says_what_sigma_is_marks_significance_and_drops_the_paper_planning_loss(results):
+    built = build(SPEC, results)
+    caption = built.markdown.split("\n\n")[1]
+    shown = caption.split(" Rules: ")[0]
+    assert len(shown) < 300 and "Σ: process-noise level" in shown and "* Welch p < 0.05" in shown
+    head = next(ln for ln in built.markdown.splitlines() if ln.startswith("| Σ |"))
+    assert "| Planning loss | Success rate | paper |" in head          # no paper planning loss
+    assert "| Prediction loss | paper | Planning loss |" in head
+    ps = {float(c.rstrip("*").lstrip("<")) : c.endswith("*")
+          for ln in built.markdown.splitlines() if "Welch p" in ln
+          for c in (x.strip() for x in ln.split("|")[4:]) if c and c[0].isdigit() or c.startswith("<")}
+    assert ps and all(marked == (p < 0.05) for p, marked in ps.items())
+    tex = (results / "tables" / "table1_quick.tex").read_text()
+    assert r"\multicolumn{1}{c}{Planning loss}" in tex and "ours & paper & ours & ours & paper" in tex
