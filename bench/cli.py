@@ -50,6 +50,8 @@ __all__ = ["CONF_DIR", "UsageError", "compose", "main"]
 def cmd_run(args: list[str]) -> int:
     from bench.config import ConfigError, validate
 
+    if "--cfg" in args:
+        return _print_config(args)
     multirun = any(a in ("-m", "--multirun") for a in args)
     overrides = [a for a in args if a not in ("-m", "--multirun")]
     if multirun:
@@ -68,6 +70,25 @@ def cmd_run(args: list[str]) -> int:
         raise UsageError(str(err)) from None
     print(summary_lines(done, cfg), flush=True)
     return 0 if all(m["status"] == "ok" for m in done) else 1
+
+
+def _print_config(args: list[str]) -> int:
+    """`rce-bench run [KEY=VALUE ...] --cfg job`: the run's composed config as YAML, nothing run
+    (Hydra's convention; `--cfg hydra` adds the hydra node, `--cfg all` both)."""
+    from omegaconf import OmegaConf
+
+    i = args.index("--cfg")
+    which = args[i + 1] if i + 1 < len(args) else ""
+    if which not in ("job", "hydra", "all"):
+        raise UsageError(f"--cfg takes job, hydra or all, got {which or 'nothing'!r}")
+    overrides = args[:i] + args[i + 2:]
+    cfg = compose(overrides, hydra_node=which != "job")
+    if which == "hydra":
+        cfg = cfg.hydra
+    elif which == "job":
+        cfg = OmegaConf.masked_copy(cfg, [k for k in cfg if k != "hydra"])
+    print(OmegaConf.to_yaml(cfg, resolve=False), end="")
+    return 0
 
 
 def check_hardware(cfg) -> None:

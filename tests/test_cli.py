@@ -193,3 +193,14 @@ def test_sigterm_during_a_run_says_the_same_command_resumes(tmp_path):
                                             "checkpoint in its seed=<s>.partial/ folder: the same "
                                             "command resumes it.")
     assert (partial / "checkpoint.pt").exists()
+
+
+def test_cfg_job_prints_the_composed_config_and_runs_nothing(tmp_path):
+    from omegaconf import OmegaConf
+
+    out = rce_bench("run", "model=e2c", "env=cartpole", "noise=2", "--cfg", "job", f"results_dir={tmp_path}")
+    assert out.returncode == 0, out.stderr
+    cfg = OmegaConf.create(out.stdout)
+    assert cfg.model.name == "e2c" and cfg.env.physics.image_size == 40 and cfg.noise == 2.0
+    assert "hydra" not in cfg and not any(tmp_path.iterdir())
+    assert rce_bench("run", "--cfg", "everything").returncode == 2
