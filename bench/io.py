@@ -98,6 +98,10 @@ def cpuinfo_field(name: str, path: Path = CPUINFO) -> str | None:
 def check_writable(folder: Path) -> None:
     """Raise OSError with a clear message if `folder` cannot be created or written to."""
     folder = Path(folder)
+    taken = next((p for p in (folder, *folder.parents) if p.exists() and not p.is_dir()), None)
+    if taken is not None:
+        raise OSError(f"results folder {str(folder)!r} cannot be made: {str(taken)!r} is a file, "
+                      f"not a folder; choose another with results_dir=PATH")
     try:
         folder.mkdir(parents=True, exist_ok=True)
         with tempfile.NamedTemporaryFile(dir=folder, prefix=".write-test-"):

@@ -204,3 +204,10 @@ def test_cfg_job_prints_the_composed_config_and_runs_nothing(tmp_path):
     assert cfg.model.name == "e2c" and cfg.env.physics.image_size == 40 and cfg.noise == 2.0
     assert "hydra" not in cfg and not any(tmp_path.iterdir())
     assert rce_bench("run", "--cfg", "everything").returncode == 2
+
+
+def test_a_results_dir_that_is_a_file_says_so(tmp_path):
+    (tmp_path / "afile").write_text("")
+    out = rce_bench("run", "profile=smoke", f"results_dir={tmp_path / 'afile'}")
+    assert out.returncode == 2
+    assert f"'{tmp_path / 'afile'}' is a file, not a folder; choose another with results_dir=PATH" in out.stderr
