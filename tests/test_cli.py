@@ -129,7 +129,7 @@ def test_unwritable_results_folder_fails_before_any_work(tmp_path):
     blocker.write_text("not a folder")
     out = rce_bench("run", "model=oracle", "profile=smoke", f"results_dir={blocker / 'results'}")
     assert out.returncode == 2
-    assert "is not writable" in out.stderr and "results_dir=" in out.stderr
+    assert f"{str(blocker)!r} is a file, not a folder" in out.stderr and "results_dir=" in out.stderr
     assert "Traceback" not in out.stderr
 
 
