@@ -81,11 +81,11 @@ def collect(results_dir: str | Path) -> pd.DataFrame:
         try:
             m = rundirs.load_metrics(run)
         except (OSError, ValueError) as err:
-            log.warning("skipping %s: unreadable metrics.json (%s)", run, err)
+            _warn_once(run, f"skipping {run}: unreadable metrics.json ({err})")
             continue
         missing = [k for k in RECORD_KEYS if k not in m] if isinstance(m, dict) else list(RECORD_KEYS)
         if missing:
-            log.warning("skipping %s: its metrics.json lacks %s", run, ", ".join(missing))
+            _warn_once(run, f"skipping {run}: its metrics.json lacks {', '.join(missing)}")
             continue
         for metric in TIDY_METRICS:
             value = episode_count(m) if metric == "episodes" else m.get(metric)
@@ -95,6 +95,17 @@ def collect(results_dir: str | Path) -> pd.DataFrame:
                          "run": str(run), "metric": metric,
                          "value": math.nan if value is None else float(value)})
     return pd.DataFrame(rows, columns=TIDY_COLUMNS)
+
+
+_WARNED: set[tuple[str, str]] = set()
+
+
+def _warn_once(run, message: str) -> None:
+    """A bad record is named once per process (a command may collect the runs twice: the
+    table's profile, then the table)."""
+    if (str(run), message) not in _WARNED:
+        _WARNED.add((str(run), message))
+        log.warning("%s", message)
 
 
 def save_tidy(frame: pd.DataFrame, results_dir: str | Path) -> Path:

@@ -402,3 +402,14 @@ def test_the_caption_is_short_says_what_sigma_is_marks_significance_and_drops_th
     assert ps and all(marked == (p < 0.05) for p, marked in ps.items())
     tex = (results / "tables" / "table1_quick.tex").read_text()
     assert r"\multicolumn{1}{c}{Planning loss}" in tex and "ours & paper & ours & ours & paper" in tex
+
+
+def test_a_truncated_record_is_reported_once_by_the_table_command(tmp_path, capsys):
+    from bench.cli import main
+
+    write_run(tmp_path, "rce", 0, 0, (1.0, 2.0, 3.0, 1.0))
+    bad = write_run(tmp_path, "e2c", 0, 0, (1.0, 2.0, 3.0, 1.0))
+    (bad / "metrics.json").write_text('{"model": "e2c", "env": "pla')
+    assert main(["table", "table1", f"results_dir={tmp_path}"]) == 0
+    err = capsys.readouterr().err
+    assert err.count(f"skipping {bad}: unreadable metrics.json") == 1
