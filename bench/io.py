@@ -111,9 +111,15 @@ def check_writable(folder: Path) -> None:
                       f"choose another with results_dir=PATH") from None
 
 
-def setup_logging() -> None:
-    """Log lines as plain messages on stderr (the CLI and each sweep job)."""
-    logging.basicConfig(level=logging.INFO, format="%(message)s", force=True)
+def setup_logging(path: Path | None = None) -> None:
+    """Log lines as plain messages on stderr (the CLI), or appended to `path` (a sweep job: its
+    run's lines in a file of their own, so that parallel jobs do not interleave)."""
+    if path is None:
+        logging.basicConfig(level=logging.INFO, format="%(message)s", force=True)
+    else:
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s", force=True,
+                            handlers=[logging.FileHandler(path)])
     logging.getLogger("OpenGL").setLevel(logging.WARNING)  # "No OpenGL_accelerate module" noise
 
 

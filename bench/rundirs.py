@@ -65,6 +65,14 @@ def run_path(results_dir: str | Path, profile: str, env: str, model: str, noise:
             / f"seed={int(seed)}")
 
 
+def sweep_log_path(results_dir: str | Path, profile: str, env: str, model: str, noise: float,
+                   seed: int) -> Path:
+    """Where a sweep job writes its run's log lines (the sweep's own output is one line a run):
+    results/sweeps/logs/<profile>/<env>/<model>/noise=<n>/seed=<s>.log."""
+    return (Path(results_dir) / "sweeps" / "logs" / profile / env / model
+            / f"noise={noise_label(noise)}" / f"seed={int(seed)}.log")
+
+
 def legacy_run_path(results_dir: str | Path, env: str, model: str, noise: float, seed: int) -> Path:
     """Where the same run lived before the profile level (read only)."""
     return (runs_root(results_dir) / env / model / f"noise={noise_label(noise)}"

@@ -11,6 +11,7 @@ status ok, and builds each run in `<run dir>.partial/`, renamed only when comple
 """
 from __future__ import annotations
 
+import logging
 import os
 import signal
 import sys
@@ -128,6 +129,8 @@ class Plan:
             lines.append(f"estimated time: {format_duration(self.estimate_seconds())} with "
                          f"{plural(self.parallel, 'parallel job')} "
                          f"[{self.launcher}]; per run: {per_run}")
+            lines.append(f"one line per finished run; each run's log: "
+                         f"{Path(self.results_dir) / 'sweeps' / 'logs' / self.profile}/<env>/<model>/...")
             rough = [m for m in models if not self.measured.get(m)]
             if rough and self.device != "cpu":
                 lines.append(f"(the rough figures are CPU times; on device={self.device} the "
@@ -328,8 +331,10 @@ class Progress(threading.Thread):
         self.seconds: dict[str, list[float]] = {}  # model -> measured seconds of this sweep's runs
 
     def poll(self) -> bool:
-        """Look for newly finished runs; True if there were any."""
+        """Look for newly finished runs (kept in `self.new`, with their metrics); True if there
+        were any."""
         new = False
+        self.new: list[tuple[RunKey, dict]] = []
         for run, initial in self.initial.items():
             if run in self.finished:
                 continue
@@ -340,12 +345,20 @@ class Progress(threading.Thread):
                 self.finished[run] = metrics.get("status", "?")
                 self.seconds.setdefault(run.model, []).append(sum(
                     float(metrics.get(k) or 0.0) for k in ("train_seconds", "plan_seconds", "data_seconds")))
+                self.new.append((run, metrics))
                 new = True
         return new
 
-    def line(self) -> str:
+    @staticmethod
+    def run_words(run: RunKey, metrics: dict) -> str:
+        """What one finished run came to, in a few words: its key, status, planning loss, success."""
+        fmt = lambda k: "-" if metrics.get(k) is None else f"{float(metrics[k]):.4g}"  # noqa: E731
+        return (f"{run.model} {run.env} noise={noise_label(run.noise)} seed={run.seed} "
+                f"{metrics.get('status', '?')} plan={fmt('plan_loss')} success={fmt('success')}")
+
+    def line(self, done: int | None = None) -> str:
         elapsed = time.monotonic() - self.start_time
-        total, done = len(self.sweep.runs), len(self.finished)
+        total, done = len(self.sweep.runs), len(self.finished) if done is None else done
         now = done - len(self.before)
         failed = sum(1 for s in self.finished.values() if s != "ok")
         remaining = total - done
@@ -371,17 +384,28 @@ class Progress(threading.Thread):
         total = sum(per_run.get(r.model, self.sweep.seconds_per_run.get(r.model, 0.0)) for r in left)
         return total / max(1, min(self.sweep.parallel, len(left)))
 
+    def _print_new(self) -> None:
+        """One line per run that finished since the last poll: the count, then what it came to."""
+        before = len(self.finished) - len(self.new)
+        for i, (run, metrics) in enumerate(self.new):
+            print(f"{self.line(before + i + 1)}: {self.run_words(run, metrics)}", file=self.stream,
+                  flush=True)
+
     def run(self) -> None:
         last = time.monotonic()
         while not self.stop_event.wait(self.interval):
-            if self.poll() or time.monotonic() - last >= self.heartbeat:
+            if self.poll():
+                self._print_new()
+                last = time.monotonic()
+            elif time.monotonic() - last >= self.heartbeat:
                 print(self.line(), file=self.stream, flush=True)
                 last = time.monotonic()
 
     def stop(self) -> None:
         self.stop_event.set()
         self.join()
-        self.poll()
+        if self.poll():
+            self._print_new()
 
 
 # --- running -------------------------------------------------------------------------------------
@@ -394,13 +418,21 @@ def task(cfg) -> float | None:
     from bench.io import process_defaults, setup_logging
 
     process_defaults()
+    import warnings
+
     from bench.runner import execute_all, summary_lines
 
-    setup_logging()
+    # the run's log lines go to a file of its own (parallel jobs would interleave them); the
+    # sweep prints one line per finished run (Progress) and each job its summary line
+    log_path = rundirs.sweep_log_path(cfg.results_dir, cfg.profile.name, cfg.env.name,
+                                      cfg.model.name, cfg.noise, cfg.seed)
+    setup_logging(log_path)
+    logging.captureWarnings(True)          # library warnings into that file, not the terminal
+    warnings.simplefilter("default")
     if cfg.threads == 0 and os.environ.get("SLURM_CPUS_PER_TASK"):
         cfg.threads = int(os.environ["SLURM_CPUS_PER_TASK"])   # os.cpu_count() is the node's
     metrics = execute_all(cfg)
-    print(summary_lines(metrics, cfg), flush=True)
+    logging.getLogger(__name__).info("%s", summary_lines(metrics, cfg))   # the sweep prints its line
     return metrics[0].get("plan_loss")
 
 

@@ -220,3 +220,24 @@ def test_the_estimate_counts_each_runs_start_up_beside_its_own_seconds():
     plan = Plan(name="t", env="planar", profile="smoke", results_dir="r", runs=runs)
     plan.seconds_per_run, plan.parallel = {"oracle": 1.0}, 2
     assert plan.estimate_seconds() == pytest.approx(STARTUP_SECONDS + 8 * (1.0 + RUN_OVERHEAD_SECONDS) / 2)
+
+
+def test_a_sweep_prints_one_line_per_finished_run_and_keeps_each_runs_log_in_a_file(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-m", "bench.cli", "sweep", "experiment=table1", "profile=smoke",
+                          "model=rce,oracle", "noise=0", "seed=0,1", f"results_dir={tmp_path}"],
+                         capture_output=True, text=True, timeout=300, env={**os.environ, "MUJOCO_GL": "egl"})
+    assert out.returncode == 0, out.stderr
+    lines = out.stdout.splitlines()
+    done = [ln for ln in lines if " runs done, elapsed " in ln and ": " in ln.split("ETA", 1)[1]]
+    assert [ln.split(" runs done")[0] for ln in done] == [f"[table1] {i}/4" for i in (1, 2, 3, 4)]
+    assert sorted(ln.rsplit(": ", 1)[1].split(" ok ")[0] for ln in done) == [
+        "oracle planar noise=0 seed=0", "oracle planar noise=0 seed=1",
+        "rce planar noise=0 seed=0", "rce planar noise=0 seed=1"]
+    assert not any(ln.startswith(("train:", "generating", "planar data")) for ln in lines)
+    assert "Warning" not in out.stdout + out.stderr
+    log = tmp_path / "sweeps" / "logs" / "smoke" / "planar" / "rce" / "noise=0" / "seed=0.log"
+    assert "generating the planar train split" in log.read_text() and "status=ok" in log.read_text()
