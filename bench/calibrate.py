@@ -26,6 +26,7 @@ from omegaconf import OmegaConf
 
 LADDER = (0.0, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0)
 ORACLE_MIN, RANDOM_MAX = 0.95, 0.2     # of the seeds: 19 and 4 of 20
+# by role, the upper and the lower bound (the registry tags both "reference", not which is which)
 MODELS = ("oracle", "random")
 
 

@@ -11,6 +11,7 @@ status ok, and builds each run in `<run dir>.partial/`, renamed only when comple
 """
 from __future__ import annotations
 
+import functools
 import logging
 import os
 import signal
@@ -54,7 +55,12 @@ REFERENCE_SECONDS = {
     "quick": {"oracle": 1.0, "random": 0.1},
     "paper": {"oracle": 2.0, "random": 0.1},
 }
-REFERENCE_MODELS = ("oracle", "random")
+@functools.lru_cache(maxsize=None)
+def reference_models() -> tuple[str, ...]:
+    """The models the registry tags "reference" (the oracle and random policy: no training)."""
+    from bench.models import MODELS
+
+    return tuple(MODELS.names("reference"))
 PLANAR_T = 40
 STARTUP_SECONDS = 10.0   # a sweep's workers importing torch and mujoco (2-core machine, measured)
 # what a run costs beyond its train, plan and data seconds (the figures above): the Hydra job's
@@ -217,14 +223,14 @@ def per_run_seconds(cfg, runs: list[RunKey]) -> tuple[dict[str, float], dict[str
     for env in {r.env for r in runs}:
         for folder in rundirs.run_folders(cfg.results_dir, env=env, profile=cfg.profile.name):
             m = rundirs.read_metrics(folder.path)
-            if m and m.get("status") == "ok" and (folder.model in REFERENCE_MODELS
+            if m and m.get("status") == "ok" and (folder.model in reference_models()
                                                   or m.get("precision", "fp32") == precision):
                 seconds = sum(float(m.get(k) or 0.0) for k in
                               ("train_seconds", "plan_seconds", "data_seconds"))
                 measured.setdefault(folder.model, []).append(seconds)
     seconds, counts = {}, {}
     for model in {r.model for r in runs}:
-        kind = [k for k in measured if (k in REFERENCE_MODELS) == (model in REFERENCE_MODELS)]
+        kind = [k for k in measured if (k in reference_models()) == (model in reference_models())]
         if model in measured:
             seconds[model] = sum(measured[model]) / len(measured[model])
             counts[model] = len(measured[model])
@@ -259,7 +265,7 @@ def run_plan_line(cfg) -> str:
     seconds = per_run_seconds(cfg, [key])[0][key.model]
     sizes = derived_sizes(cfg)
     threads = int(cfg.threads) or os.cpu_count() or 1
-    learned = key.model not in REFERENCE_MODELS
+    learned = key.model not in reference_models()
     work = (f"{sizes.n_train} samples, {cfg.profile.epochs} epochs, then {sizes.T} planning steps"
             if learned else f"{sizes.T} planning steps on the true system")
     line = (f"{key.env} {key.model} noise={noise_label(key.noise)} seed={key.seed} profile="
@@ -273,7 +279,7 @@ def run_plan_line(cfg) -> str:
 
 def rough_seconds(cfg, model: str, precision: str = "fp32") -> float:
     profile = cfg.profile.name if cfg.profile.name in LEARNED_SECONDS else "quick"
-    if model in REFERENCE_MODELS:
+    if model in reference_models():
         T = cfg.profile.T if cfg.profile.T is not None else cfg.env.T
         base = REFERENCE_SECONDS[profile]
         scale = 1.0 if cfg.env.name == "planar" else max(1.0, T / PLANAR_T)
@@ -513,8 +519,8 @@ def launches(sweep: Plan, overrides: list[str]) -> list[list[str]]:
         raise ValueError(f"train.parallel_seeds={n} needs consecutive seeds in the grid, got "
                          f"{', '.join(map(str, seeds))}")
     models = list(dict.fromkeys(r.model for r in sweep.runs))
-    learned = [m for m in models if m not in REFERENCE_MODELS]
-    references = [m for m in models if m in REFERENCE_MODELS]
+    learned = [m for m in models if m not in reference_models()]
+    references = [m for m in models if m in reference_models()]
     rest = [o for o in overrides if override_key(o) not in ("model", "seed", "train.last_seed")]
     out = []
     if learned:
