@@ -193,9 +193,14 @@ def cmd_table(args: list[str]) -> int:
     return 0
 
 
-def _existing_results(results_dir: Path) -> None:
-    """A results folder to read from must exist (a typo would otherwise write empty output)."""
-    if not results_dir.is_dir():
+def _existing_results(results_dir: Path | str, need_runs: bool = False) -> None:
+    """A results folder to read from must exist (a typo would otherwise write empty output);
+    `need_runs`: and hold runs/ (compare, archive)."""
+    from bench import rundirs
+
+    if need_runs and not rundirs.runs_root(results_dir).is_dir():
+        raise UsageError(f"{str(results_dir)!r} holds no runs/ folder (give a results_dir folder)")
+    if not Path(results_dir).is_dir():
         raise UsageError(f"results folder {str(results_dir)!r} does not exist; give "
                          f"results_dir=PATH of a folder with runs (or records: rce-bench archive)")
 
@@ -246,14 +251,6 @@ def cmd_calibrate(args: list[str]) -> int:
     return 0
 
 
-def _check_results_folder(folder: str) -> None:
-    """A folder given as a results_dir holds runs/ (else a usage error that says so)."""
-    from bench import rundirs
-
-    if not rundirs.runs_root(folder).is_dir():
-        raise UsageError(f"{folder!r} holds no runs/ folder (give a results_dir folder)")
-
-
 def cmd_compare(args: list[str]) -> int:
     """`rce-bench compare RESULTS_A RESULTS_B [env=NAME]`: two folders' cells side by side."""
     from bench.compare import compare
@@ -263,7 +260,7 @@ def cmd_compare(args: list[str]) -> int:
     if len(folders) != 2 or set(opts) - {"env"}:
         raise UsageError("usage: rce-bench compare RESULTS_A RESULTS_B [env=NAME]")
     for folder in folders:
-        _check_results_folder(folder)
+        _existing_results(folder, need_runs=True)
     try:
         print(compare(*folders, env=opts.get("env")))
     except ValueError as err:
@@ -281,7 +278,7 @@ def cmd_archive(args: list[str]) -> int:
     if len(args) != 2 or any("=" in a or a.startswith("--") for a in args):
         raise UsageError("usage: rce-bench archive RESULTS_DIR DEST (two folders: where the "
                          "runs are, and where their records go)")
-    _check_results_folder(args[0])
+    _existing_results(args[0], need_runs=True)
     try:
         done = rundirs.archive(*args)
     except ValueError as err:
