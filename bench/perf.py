@@ -2,14 +2,15 @@
 
     rce-bench perf [parts=peak,train,parallel,plan,data,e2e,compile] [env=planar,pendulum,cartpole,arm]
                    [device=cpu] [threads=N] [batch=128] [seconds=2] [seeds=5] [e2e=quick,paper]
-                   [precision=fp32,bf16] [out=results/bench]
+                   [precision=fp32,bf16] [train=paper,quick] [out=results/bench]
 
 Writes results/bench/<host>-<date>.json and prints a short table. Parts:
 - peak: the dense matmul peak (2048 x 2048, same threads) of each precision (fp32, and bf16 where
   the device has fast bf16), so that training is quoted as a fraction of what the machine can do
   in the precision it trains in, not an absolute time;
 - train: samples/s of one optimizer step (forward + backward + fused Adam: bench.train.train_step,
-  the trainer's own step) of RCE and E2C at the paper's architecture, at `batch` and at the paper
+  the trainer's own step) of RCE and E2C at the paper's architecture (`train=paper`) and, for the
+  domains whose quick profile is smaller (cart-pole, arm), at the quick one (`train=quick`), at `batch` and at the paper
   profile's batch size, in each precision (bf16: the trainer's autocast, bench.train.
   mixed_precision); FLOPs per sample counted by torch's FlopCounterMode from the matmul and
   conv shapes of one forward + backward (the optimizer's elementwise work is not counted);
@@ -56,7 +57,7 @@ ENVS = ("planar", "pendulum", "cartpole", "arm")
 PRECISIONS = ("fp32", "bf16")
 OPTIONS = {"parts": ",".join(DEFAULT_PARTS), "env": ",".join(ENVS), "device": "cpu", "threads": "0",
            "batch": "128", "seconds": "2", "out": "results/bench", "seeds": "5",
-           "e2e": "quick,paper", "precision": "fp32,bf16"}
+           "e2e": "quick,paper", "precision": "fp32,bf16", "train": "paper,quick"}
 
 
 class PerfError(ValueError):
@@ -68,7 +69,7 @@ def parse(args: list[str]) -> dict:
 
     opts = key_value_options(args, OPTIONS, PerfError)
     for key, valid in (("parts", PARTS), ("env", ENVS), ("e2e", ("smoke", "quick", "paper")),
-                       ("precision", PRECISIONS)):
+                       ("precision", PRECISIONS), ("train", ("paper", "quick"))):
         chosen = [v for v in opts[key].split(",") if v]
         bad = [v for v in chosen if v not in valid]
         if bad or not chosen:
@@ -378,8 +379,10 @@ def run(opts: dict, stream=None) -> dict:
             batches = [opts["batch"], int(cfg.profile.batch_size),
                        int(_cfg([f"env={env}", "profile=quick"]).profile.batch_size)]
             quick = _cfg([f"env={env}", "profile=quick"])
-            shapes = [(batch, "paper") for batch in dict.fromkeys(batches)]
-            if quick.env.net != cfg.env.net or quick.env.physics != cfg.env.physics:
+            shapes = ([(batch, "paper") for batch in dict.fromkeys(batches)]
+                      if "paper" in opts["train"] else [])
+            if "quick" in opts["train"] and (quick.env.net != cfg.env.net
+                                             or quick.env.physics != cfg.env.physics):
                 shapes.append((int(quick.profile.batch_size), "quick"))   # its own sizes
             for batch, profile in shapes:
                 for model in ("rce", "e2c"):

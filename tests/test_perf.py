@@ -15,7 +15,8 @@ def test_bad_options_say_what_is_valid():
     for args, expected in ((["bogus=1"], "unknown option 'bogus=1'"),
                            (["parts=train,fly"], "unknown parts 'fly'"),
                            (["env=mars"], "valid: planar, pendulum, cartpole, arm"),
-                           (["threads=-1"], "invalid threads"), (["seconds=0"], "invalid seconds")):
+                           (["threads=-1"], "invalid threads"), (["seconds=0"], "invalid seconds"),
+                           (["train=fast"], "unknown train 'fast'; valid: paper, quick")):
         with pytest.raises(perf.PerfError, match=expected):
             perf.parse(args)
 
