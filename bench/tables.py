@@ -369,6 +369,9 @@ def table_rows(summary: pd.DataFrame, spec: TableSpec, metrics: tuple[str, ...] 
                             else (math.nan, math.nan))
                 cells.append(_cell(row[f"{metric}_mean"], row[f"{metric}_std"], metric,
                                    ci=interval))
+                n = row.get(f"{metric}_n", 0) if metric in RATES else 0
+                if n and n > row["n_ok"]:   # the runs planned several episodes each: say how many
+                    cells[-1] += f" of {int(n)}"
                 if _with_paper(metric, paper):
                     cells.append(_cell(row[f"paper_{metric}_mean"], row[f"paper_{metric}_std"],
                                        metric, True) if row["role"] == "compared" else "")
@@ -400,7 +403,8 @@ def note(spec: TableSpec, summary: pd.DataFrame, ci: bool = False) -> str:
     c = counts(summary)
     return (f"{spec.env}, profile {spec.profile}, seeds 0..{spec.seeds - 1}: {c['ok']}/"
             f"{c['expected']} runs finished, {c['failed']} failed, {c['missing']} missing. Σ: "
-            f"process-noise level. Cells: mean ± std over finished seeds; success: % of episodes; "
+            f"process-noise level. Cells: mean ± std over finished seeds; success: % of episodes "
+            f"(of n where runs planned several); "
             f"paper: its Table {spec.table} (planning losses not comparable); * Welch p < "
             f"{SIGNIFICANT:g}. Rules: "
             f"{summary['rules'].iloc[0]}." + (f" {INTERVALS}" if ci else ""))

@@ -268,9 +268,11 @@ def test_success_rate_and_its_binomial_interval_count_episodes(tmp_path):
     assert s.loc[(0.0, "e2c"), "success_ci_low"] == 0.0
     assert s.loc[(0.0, "oracle"), "success_ci_high"] == 100.0
     with_ci = build(SPEC, tmp_path, ci=True).markdown
-    assert "60% [15, 95]" in with_ci                             # 14.7%, 94.7%
+    assert "60% [15, 95] of 5" in with_ci                        # 14.7%, 94.7%
     assert "| 0 | RCE | 2/4 | 1.00 ± 0.00 [1.00, 1.00] |" in with_ci   # all equal: (v, v)
-    assert "60% |" in built.markdown and "60% [" not in built.markdown
+    # 5 episodes over 2 runs: the rate says of how many (a run's 20-episode replan, say)
+    assert "60% of 5 |" in built.markdown and "60% [" not in built.markdown
+    assert "0% of 5 |" in built.markdown
 
 
 GOAL_KEYS = ("time_in_goal", "success_strict", "success_clean", "plan_loss_clean", "reached",
