@@ -4,7 +4,7 @@ model:
 env:
   name: arm
   n_z: 8
-  n_train: 30000
+  n_train: 15000
   n_test: 1000
   T: 100
   mpc_horizon: 20
@@ -15,9 +15,9 @@ env:
     decoder_hidden:
     - 500
     conv_channels:
-    - 64
-    - 32
-    - 32
+    - 16
+    - 16
+    - 16
     - 10
     conv_strides:
     - 1
@@ -26,9 +26,9 @@ env:
     - 2
     conv_kernel: 5
     decoder_channels:
-    - 32
-    - 32
-    - 32
+    - 16
+    - 16
+    - 16
     decoder_reshape_channels: 10
   transition:
     l1: 400
@@ -92,6 +92,7 @@ env:
     cost_r: 0.1
     view_half: 1.0
     episode_steps: 100
+    image_size: 64
   blur:
     sigma: 0.0
     fraction: 0.3
@@ -104,10 +105,12 @@ env:
   model_params: {}
 profile:
   name: quick
-  epochs: 100
+  epochs: 10
   batch_size: 32
   lr: 0.001
   weight_decay: 0.0
+  warmup_epochs: 0
+  prior_kl: 0.0
   width_scale: 1.0
   n_train: null
   n_test: null
@@ -117,10 +120,12 @@ profile:
   seeds: 5
 plan:
   episodes: 1
+  latent_cost: normalised
   latent_q: 1.0
   latent_r: 0.01
   final_weight: 1.0
   jacobian: model
+  initial_guesses: 1
 train:
   parallel_seeds: 1
   last_seed: null
@@ -185,7 +190,7 @@ seed: 2
 device: cpu
 precision: fp32
 threads: 1
-results_dir: /work/t4
+results_dir: /work/runs/t4
 progress: false
 overwrite: false
 checkpoint_every: 10

@@ -15,9 +15,9 @@ env:
     decoder_hidden:
     - 200
     conv_channels:
-    - 32
-    - 32
-    - 32
+    - 16
+    - 16
+    - 16
     - 10
     conv_strides:
     - 1
@@ -26,9 +26,9 @@ env:
     - 2
     conv_kernel: 5
     decoder_channels:
-    - 32
-    - 32
-    - 32
+    - 16
+    - 16
+    - 16
     decoder_reshape_channels: 10
   transition:
     l1: 300
@@ -71,9 +71,10 @@ env:
     - 0.1
     - 0.1
     cost_r: 0.1
-    pole_radius: 0.06
+    pole_radius: 0.1
     view_half: 2.0
     episode_steps: 100
+    image_size: 40
   blur:
     sigma: 0.0
     fraction: 0.3
@@ -86,10 +87,12 @@ env:
   model_params: {}
 profile:
   name: quick
-  epochs: 100
+  epochs: 14
   batch_size: 32
   lr: 0.001
   weight_decay: 0.0
+  warmup_epochs: 0
+  prior_kl: 0.0
   width_scale: 1.0
   n_train: null
   n_test: null
@@ -99,10 +102,12 @@ profile:
   seeds: 5
 plan:
   episodes: 1
+  latent_cost: normalised
   latent_q: 1.0
   latent_r: 0.01
   final_weight: 1.0
   jacobian: model
+  initial_guesses: 1
 train:
   parallel_seeds: 1
   last_seed: null
@@ -191,7 +196,7 @@ seed: 1
 device: cpu
 precision: fp32
 threads: 1
-results_dir: /work/t3
+results_dir: /work/runs/t3
 progress: false
 overwrite: false
 checkpoint_every: 10
