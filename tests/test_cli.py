@@ -92,20 +92,8 @@ def test_the_rollout_term_trains_on_longer_samples_when_asked(tmp_path):
     (["env.rollout_targets=frozen"], "invalid value for env.rollout_targets: 'frozen'; valid: fixed | trained"),
     (["env.rollout_steps=3", "train.parallel_seeds=2"],
      "invalid value for train.parallel_seeds: 2; valid: 1 while env.rollout_steps > 1"),
-    (["profile.warmup_epochs=-1"], "invalid value for profile.warmup_epochs: -1; valid: an integer >= 0"),
-    (["profile.prior_kl=-0.01"], "invalid value for profile.prior_kl: -0.01; valid: a finite float >= 0"),
-    (["env=cartpole", "+env.physics.image_size=36"], "cartpole image_size must be an integer >= 16 and a multiple of 8"),
-    (["plan.initial_guesses=0"], "invalid value for plan.initial_guesses: 0; valid: an integer >= 1"),
-    (["plan.latent_cost=pcc"],
-     "invalid value for plan.latent_cost: 'pcc'; valid: normalised | fixed | whitened"),
-    (["profile.weight_decay=-0.001"], "invalid value for profile.weight_decay: -0.001; valid: a finite float >= 0"),
-    (["+env.physics.data_actions=all"], "planar data_actions must be one of uniform, valid, got 'all'"),
     (["noise=abc"], "invalid value for noise: 'abc'; valid: a number"),
     (["seed=1.5"], "invalid value for seed: '1.5'; valid: an integer"),
-    (["threads=abc"], "invalid value for threads: 'abc'; valid: an integer"),
-    (["nosie=2"], "unknown config key 'nosie': the top level has no key 'nosie' (did you mean 'noise'?)"),
-    (["model=rcee"], "unknown model 'rcee' (did you mean 'rce'?); valid: e2c, oracle, random, rce"),
-    (["plan.episods=3"], "plan has no key 'episods' (did you mean 'episodes'?)"),
     (["device=tpu"], "invalid value for device: 'tpu'; valid: cpu | cuda | auto"),
     (["env.n_z=0"], "invalid value for env.n_z: 0"),
     (["nosuchkey=1"], "unknown config key 'nosuchkey': the top level has no key 'nosuchkey'; valid: "),
@@ -211,3 +199,27 @@ def test_a_results_dir_that_is_a_file_says_so(tmp_path):
     out = rce_bench("run", "profile=smoke", f"results_dir={tmp_path / 'afile'}")
     assert out.returncode == 2
     assert f"'{tmp_path / 'afile'}' is a file, not a folder; choose another with results_dir=PATH" in out.stderr
+
+
+# the same one-line errors, in process (each a subprocess above costs seconds of start-up)
+@pytest.mark.parametrize("args, needle", [
+    (["env=cartpole", "+env.physics.image_size=36"], "cartpole image_size must be an integer >= 16 and a multiple of 8"),
+    (["profile.warmup_epochs=-1"], "invalid value for profile.warmup_epochs: -1; valid: an integer >= 0"),
+    (["profile.prior_kl=-0.01"], "invalid value for profile.prior_kl: -0.01; valid: a finite float >= 0"),
+    (["plan.initial_guesses=0"], "invalid value for plan.initial_guesses: 0; valid: an integer >= 1"),
+    (["plan.latent_cost=pcc"],
+     "invalid value for plan.latent_cost: 'pcc'; valid: normalised | fixed | whitened"),
+    (["profile.weight_decay=-0.001"], "invalid value for profile.weight_decay: -0.001; valid: a finite float >= 0"),
+    (["+env.physics.data_actions=all"], "planar data_actions must be one of uniform, valid, got 'all'"),
+    (["threads=abc"], "invalid value for threads: 'abc'; valid: an integer"),
+    (["nosie=2"], "unknown config key 'nosie': the top level has no key 'nosie' (did you mean 'noise'?)"),
+    (["model=rcee"], "unknown model 'rcee' (did you mean 'rce'?); valid: e2c, oracle, random, rce"),
+    (["plan.episods=3"], "plan has no key 'episods' (did you mean 'episodes'?)"),
+])
+def test_bad_input_of_the_protocol_options_is_one_line_with_exit_2(tmp_path, capsys, args, needle):
+    from bench.cli import main
+
+    assert main(["run", *args, "profile=smoke", f"results_dir={tmp_path / 'results'}"]) == 2
+    err = capsys.readouterr().err
+    assert needle in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert not (tmp_path / "results" / "runs").exists()
