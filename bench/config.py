@@ -179,22 +179,30 @@ def known_key(dotted: str) -> str | None:
     """None when `dotted` names a key of the Config schema (or lies below one of its open
     mappings, Dict[str, Any]: their consumers check those keys), else the error text, naming
     the valid keys at the level where the name is unknown."""
+    return _walk_schema(dotted)[0]
+
+
+def _walk_schema(dotted: str) -> tuple[str | None, str | None]:
+    """(the error text of an unknown key, else None; the key's annotation, None below an open
+    mapping) of a dotted key, walked down the schema's dataclasses."""
     import dataclasses
 
     node: Any = Config
     path: list[str] = []
+    hint = None
     for part in dotted.split("."):
         if not dataclasses.is_dataclass(node):
-            return None                      # an open mapping (physics, params) or a list
+            return None, None                # an open mapping (physics, params) or a list
         fields = {f.name: f for f in dataclasses.fields(node)}
         if part not in fields:
             where = ".".join(path) or "the top level"
             return (f"unknown config key {dotted!r}: {where} has no key {part!r}"
-                    f"{did_you_mean(part, fields)}; valid: {', '.join(sorted(fields))}")
+                    f"{did_you_mean(part, fields)}; valid: {', '.join(sorted(fields))}"), None
         path.append(part)
         hint = fields[part].type
-        node = _SCHEMAS.get(hint if isinstance(hint, str) else getattr(hint, "__name__", ""))
-    return None
+        hint = hint if isinstance(hint, str) else getattr(hint, "__name__", str(hint))
+        node = _SCHEMAS.get(hint)
+    return None, hint
 
 
 def did_you_mean(name: str, valid) -> str:
@@ -207,21 +215,8 @@ def did_you_mean(name: str, valid) -> str:
 
 def schema_field_type(dotted: str) -> str | None:
     """The annotation of a schema key ('float', 'int', 'bool', 'str', ...) as written, or None
-    for a key the schema does not type (below an open mapping, or unknown)."""
-    import dataclasses
-
-    node: Any = Config
-    hint = None
-    for part in dotted.split("."):
-        if not dataclasses.is_dataclass(node):
-            return None
-        fields = {f.name: f for f in dataclasses.fields(node)}
-        if part not in fields:
-            return None
-        hint = fields[part].type
-        hint = hint if isinstance(hint, str) else getattr(hint, "__name__", str(hint))
-        node = _SCHEMAS.get(hint)
-    return hint
+    for a key the schema does not type (below an open mapping, or unknown): known_key's walk."""
+    return _walk_schema(dotted)[1]
 
 
 _PARSERS = {"float": float, "int": int, "Optional[int]": int, "Optional[float]": float}

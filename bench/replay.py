@@ -122,8 +122,7 @@ def replan(run: LoadedRun, generator: torch.Generator):
     from bench.episodes import plan_episode
     from bench.evaluate import planning_inputs
 
-    inputs = ({} if run.model is None or run.cfg.plan.latent_cost != "whitened"
-              else planning_inputs(run.cfg, run.model, held_out_set(run), run.device))
+    inputs = planning_inputs(run.cfg, run.model, lambda: held_out_set(run), run.device)
     return plan_episode(run.cfg, run.domain, MODELS.get(run.cfg.model.name), run.model,
                         generator, run.device, **inputs)
 

@@ -78,18 +78,6 @@ def claim_verdicts(summary, spec) -> list[str]:
     return lines
 
 
-def _replanned(results_dir: Path, spec) -> dict:
-    """{(model, noise): (k, n)} from runs that planned more than one episode (plan.episodes)."""
-    out: dict = {}
-    for folder in rundirs.run_folders(results_dir, env=spec.env, profile=spec.profile):
-        m = rundirs.read_metrics(folder.path) or {}
-        episodes = (m.get("episodes") or {}).get("success") or []
-        if m.get("status") == "ok" and len(episodes) > 1:
-            k, n = out.get((folder.model, folder.noise), (0, 0))
-            out[folder.model, folder.noise] = (k + int(sum(episodes)), n + len(episodes))
-    return out
-
-
 def plot_trend(summary, spec, path: Path) -> Path:
     """Success and planning loss against the noise, per model, 95% intervals; the paper's success."""
     from matplotlib.figure import Figure
@@ -195,11 +183,11 @@ def report(results_dir: str | Path, profile: str | None = None, out: str | Path 
         spec = _spec(name, profile)
         summary = tables.summarise(frame, spec)
         lines += [tables.to_markdown(summary, spec).replace("### ", "## ", 1), ""]
-        replanned = _replanned(results_dir, spec)
-        if replanned:
+        several = summary[summary["success_n"] > summary["n_ok"]]   # runs with several episodes
+        if not several.empty:
             lines.append("Runs that planned several episodes: " + "; ".join(
-                f"{tables.MODEL_LABELS.get(m, m)} noise {n:g}: {k}/{total}"
-                for (m, n), (k, total) in sorted(replanned.items())) + ".")
+                f"{tables.MODEL_LABELS.get(r.model, r.model)} noise {r.noise:g}: "
+                f"{int(r.success_k)}/{int(r.success_n)}" for r in several.itertuples()) + ".")
             lines.append("")
         trend = plot_trend(summary, spec, out / f"{name}_{profile}_trend.png")
         lines += [f"![success and planning loss against the noise]({trend.name})", ""]
