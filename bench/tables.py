@@ -28,10 +28,14 @@ from bench.io import atomic_write_text
 log = logging.getLogger(__name__)
 
 METRICS = ("recon_loss", "pred_loss", "plan_loss", "success")   # the paper's table
+# where runs planned several episodes (plan.episodes > 1), the paper's table shows the first
+# episode's rate (one per seed, as the paper's cells) with the paper's value, and beside it the
+# rate over all the episodes, the better estimate
+SEVERAL_METRICS = ("recon_loss", "pred_loss", "plan_loss", "success_first", "success")
 GOAL_METRICS = ("time_in_goal", "success_strict", "success_clean", "plan_loss_clean", "reached",
                 "final_goal_error")                               # the second table
-SUMMARY_METRICS = METRICS + GOAL_METRICS
-RATES = ("success", "success_strict", "success_clean", "reached")  # fractions of the episodes
+SUMMARY_METRICS = METRICS + ("success_first",) + GOAL_METRICS
+RATES = ("success", "success_first", "success_strict", "success_clean", "reached")  # fractions
 PERCENT = RATES + ("time_in_goal",)                               # shown x 100
 TIDY_METRICS = SUMMARY_METRICS + ("latent_r2", "train_seconds", "plan_seconds", "data_seconds",
                                   "episodes")
@@ -40,10 +44,13 @@ TIDY_COLUMNS = ["env", "model", "noise", "seed", "profile", "precision", "status
                 "metric", "value"]
 TITLES = {"recon_loss": "Reconstruction loss", "pred_loss": "Prediction loss",
           "plan_loss": "Planning loss", "success": "Success rate",
+          "success_first": "Success, 1st episode",
           "time_in_goal": "% time in goal", "success_strict": "Success, fixed r_0",
           "success_clean": "Success, noise-free", "plan_loss_clean": "Planning loss, noise-free",
           "reached": "Reached", "final_goal_error": "Final goal error"}
-PAPER_KEYS = {"recon_loss": "recon", "pred_loss": "pred", "plan_loss": "plan", "success": "success"}
+PAPER_KEYS = {"recon_loss": "recon", "pred_loss": "pred", "plan_loss": "plan", "success": "success",
+              "success_first": "success"}
+SEVERAL_TITLES = {"success": "Success, all episodes"}   # the title beside the first episode's
 MODEL_LABELS = {"rce": "RCE", "e2c": "E2C", "oracle": "oracle", "random": "random"}
 DASH = "—"
 LEGACY_RULES = "legacy (before 2026-12-16)"   # runs that record no "rules"
@@ -73,6 +80,17 @@ def episode_count(m: dict) -> int:
     return len(per_episode) if per_episode else 1
 
 
+def first_episode_success(m: dict) -> float | None:
+    """The success of the run's first planning episode (its one rate where it planned one)."""
+    per_episode = (m.get("episodes") or {}).get("success")
+    return float(per_episode[0]) if per_episode else m.get("success")
+
+
+ONE_EPISODE = ("success_first",)   # rates of one episode per run, whatever plan.episodes was
+
+_DERIVED = {"episodes": episode_count, "success_first": first_episode_success}
+
+
 def collect(results_dir: str | Path) -> pd.DataFrame:
     """Every finished run under results_dir as a tidy frame (TIDY_COLUMNS; value NaN where the
     run has no such metric, e.g. recon_loss of oracle, or any metric of a failed run)."""
@@ -88,7 +106,7 @@ def collect(results_dir: str | Path) -> pd.DataFrame:
             _warn_once(run, f"skipping {run}: its metrics.json lacks {', '.join(missing)}")
             continue
         for metric in TIDY_METRICS:
-            value = episode_count(m) if metric == "episodes" else m.get(metric)
+            value = _DERIVED[metric](m) if metric in _DERIVED else m.get(metric)
             rows.append({"env": m["env"], "model": m["model"], "noise": float(m["noise"]),
                          "seed": int(m["seed"]), "profile": m.get("profile"),
                          "precision": m.get("precision", "fp32"), "status": m.get("status"), "rules": rules_label(m.get("rules")),
@@ -252,7 +270,8 @@ def _cells(wide: pd.DataFrame, metric: str) -> tuple[np.ndarray, dict]:
     scaled = per_seed * (100.0 if metric in PERCENT else 1.0)
     std = float(scaled.std(ddof=1)) if len(scaled) > 1 else math.nan
     if metric in RATES:
-        episodes = wide["episodes"].to_numpy(float)[finite]
+        episodes = (np.ones(len(per_seed)) if metric in ONE_EPISODE
+                    else wide["episodes"].to_numpy(float)[finite])
         k, n = int(np.rint(per_seed * episodes).sum()), int(episodes.sum())
         low, high = binomial_ci(k, n)
         return scaled, {f"{metric}_mean": 100.0 * k / n if n else math.nan, f"{metric}_std": std,
@@ -340,8 +359,27 @@ def _p(p: float) -> str:
 NOT_COMPARABLE = ("plan_loss",)
 
 
-def _with_paper(metric: str, paper: bool) -> bool:
-    return paper and metric not in NOT_COMPARABLE
+def _with_paper(metric: str, paper: bool, metrics: tuple[str, ...] = METRICS) -> bool:
+    """Whether the paper's value sits beside ours: not where not comparable, nor beside the rate
+    over several episodes (the paper's is one episode per seed: it sits beside success_first)."""
+    several = metric == "success" and "success_first" in metrics
+    return paper and metric not in NOT_COMPARABLE and not several
+
+
+def several_episodes(summary: pd.DataFrame) -> bool:
+    """Whether any of the compared runs planned several episodes (plan.episodes > 1)."""
+    rows = summary[summary["role"] == "compared"]
+    return bool((rows["success_n"] > rows["n_ok"]).any())
+
+
+def paper_metrics(summary: pd.DataFrame) -> tuple[str, ...]:
+    """The paper table's columns: METRICS, or SEVERAL_METRICS where runs planned several episodes."""
+    return SEVERAL_METRICS if several_episodes(summary) else METRICS
+
+
+def title(metric: str, metrics: tuple[str, ...]) -> str:
+    return (SEVERAL_TITLES.get(metric, TITLES[metric]) if "success_first" in metrics
+            else TITLES[metric])
 
 
 def _seeds(row) -> str:
@@ -351,8 +389,8 @@ def _seeds(row) -> str:
 
 def header(metrics: tuple[str, ...], paper: bool) -> list[str]:
     """The column titles: Σ, model, seeds, then each metric [and the paper's value]."""
-    return ["Σ", "model", "seeds"] + [x for m in metrics
-                                       for x in (TITLES[m], "paper")[:1 + _with_paper(m, paper)]]
+    return ["Σ", "model", "seeds"] + [x for m in metrics for x in
+                                       (title(m, metrics), "paper")[:1 + _with_paper(m, paper, metrics)]]
 
 
 def table_rows(summary: pd.DataFrame, spec: TableSpec, metrics: tuple[str, ...] = METRICS,
@@ -372,7 +410,7 @@ def table_rows(summary: pd.DataFrame, spec: TableSpec, metrics: tuple[str, ...] 
                 n = row.get(f"{metric}_n", 0) if metric in RATES else 0
                 if n and n > row["n_ok"]:   # the runs planned several episodes each: say how many
                     cells[-1] += f" of {int(n)}"
-                if _with_paper(metric, paper):
+                if _with_paper(metric, paper, metrics):
                     cells.append(_cell(row[f"paper_{metric}_mean"], row[f"paper_{metric}_std"],
                                        metric, True) if row["role"] == "compared" else "")
             lines.append(cells)
@@ -380,7 +418,7 @@ def table_rows(summary: pd.DataFrame, spec: TableSpec, metrics: tuple[str, ...] 
                 first, second = (MODEL_LABELS.get(m, m) for m in spec.models[:2])
                 p_row = [noise_label(noise), f"Welch p, {first} vs {second}", ""]
                 for metric in metrics:
-                    p_row += [_p(row[f"{metric}_p"])] + [""] * _with_paper(metric, paper)
+                    p_row += [_p(row[f"{metric}_p"])] + [""] * _with_paper(metric, paper, metrics)
                 lines.append(p_row)
     return lines
 
@@ -404,7 +442,7 @@ def note(spec: TableSpec, summary: pd.DataFrame, ci: bool = False) -> str:
     return (f"{spec.env}, profile {spec.profile}, seeds 0..{spec.seeds - 1}: {c['ok']}/"
             f"{c['expected']} runs finished, {c['failed']} failed, {c['missing']} missing. Σ: "
             f"process-noise level. Cells: mean ± std over finished seeds; success: % of episodes "
-            f"(of n where runs planned several); "
+            f"(where runs planned several: the 1st, then all n); "
             f"paper: its Table {spec.table} (planning losses not comparable); * Welch p < "
             f"{SIGNIFICANT:g}. Rules: "
             f"{summary['rules'].iloc[0]}." + (f" {INTERVALS}" if ci else ""))
@@ -431,7 +469,7 @@ def _md_table(summary: pd.DataFrame, spec: TableSpec, metrics: tuple[str, ...], 
 def to_markdown(summary: pd.DataFrame, spec: TableSpec, ci: bool = False) -> str:
     """The paper's table, then the goal metrics' table; with `ci`, each cell with its interval."""
     lines = [f"### Table {spec.table}: {spec.title}", "", note(spec, summary, ci), "",
-             *_md_table(summary, spec, METRICS, True, ci), "",
+             *_md_table(summary, spec, paper_metrics(summary), True, ci), "",
              f"#### Table {spec.table}, goal metrics", "", goal_note(ci), "",
              *_md_table(summary, spec, GOAL_METRICS, False, ci)]
     return "\n".join(lines) + "\n"
@@ -446,8 +484,9 @@ def _tex(text: str) -> str:
 
 def _latex_table(summary: pd.DataFrame, spec: TableSpec, metrics: tuple[str, ...], paper: bool,
                  caption: str, label: str) -> list[str]:
-    spans = [1 + _with_paper(m, paper) for m in metrics]
-    heads = " & ".join(rf"\multicolumn{{{s}}}{{c}}{{{_tex(TITLES[m])}}}" for m, s in zip(metrics, spans))
+    spans = [1 + _with_paper(m, paper, metrics) for m in metrics]
+    heads = " & ".join(rf"\multicolumn{{{s}}}{{c}}{{{_tex(title(m, metrics))}}}"
+                       for m, s in zip(metrics, spans))
     starts = [4 + sum(spans[:i]) for i in range(len(metrics))]
     rules = " ".join(rf"\cmidrule(lr){{{a}-{a + s - 1}}}" for a, s in zip(starts, spans))
     lines = [r"\begin{table*}[t]", r"\centering\small", rf"\caption{{{_tex(caption)}}}",
@@ -469,7 +508,7 @@ def _latex_table(summary: pd.DataFrame, spec: TableSpec, metrics: tuple[str, ...
 
 def to_latex(summary: pd.DataFrame, spec: TableSpec) -> str:
     """The two tables as booktabs tables (needs \\usepackage{booktabs}), cells with intervals."""
-    lines = _latex_table(summary, spec, METRICS, True, f"{spec.title}. {note(spec, summary, True)}",
+    lines = _latex_table(summary, spec, paper_metrics(summary), True, f"{spec.title}. {note(spec, summary, True)}",
                          f"tbl:{spec.name}")
     lines += _latex_table(summary, spec, GOAL_METRICS, False,
                           f"{spec.title}, goal metrics. {goal_note(True)}", f"tbl:{spec.name}-goal")

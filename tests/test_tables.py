@@ -275,6 +275,30 @@ def test_success_rate_and_its_binomial_interval_count_episodes(tmp_path):
     assert "0% of 5 |" in built.markdown
 
 
+def test_runs_with_several_episodes_show_the_first_beside_all(tmp_path):
+    # the paper's column sits beside the first episode's rate (one per seed, as the paper's);
+    # the rate over all the episodes follows, with its n
+    write_run(tmp_path, "rce", 0, 0, (1.0, 1.0, 1.0, 0.5), episodes={"success": [1.0, 0.0]})
+    write_run(tmp_path, "rce", 0, 1, (1.0, 1.0, 1.0, 2 / 3), episodes={"success": [0.0, 1.0, 1.0]})
+    write_run(tmp_path, "e2c", 0, 0, (1.0, 1.0, 1.0, 0.25), episodes={"success": [1.0, 0, 0, 0]})
+    built = build(SPEC, tmp_path)
+    s = built.summary.set_index(["noise", "model"])
+    assert (s.loc[(0.0, "rce"), "success_first_k"], s.loc[(0.0, "rce"), "success_first_n"]) == (1, 2)
+    assert (s.loc[(0.0, "e2c"), "success_first_k"], s.loc[(0.0, "e2c"), "success_first_n"]) == (1, 1)
+    head = next(line for line in built.markdown.splitlines() if line.startswith("| Σ"))
+    assert "| Success, 1st episode | paper | Success, all episodes |" in head
+    assert "| 50% | 100% | 60% of 5 |" in built.markdown      # rce: 1 of 2 first episodes, 3 of 5
+    assert "| 100% | 100% | 25% of 4 |" in built.markdown     # e2c
+    tex = (tmp_path / "tables" / "table1_quick.tex").read_text()
+    assert "Success, 1st episode" in tex and "Success, all episodes" in tex
+    # one episode per run: one success column, as the paper's
+    one = tmp_path / "one"
+    write_run(one, "rce", 0, 0, (1.0, 1.0, 1.0, 1.0), episodes={"success": [1.0]})
+    write_run(one, "e2c", 0, 0, (1.0, 1.0, 1.0, 0.0))
+    head = next(line for line in build(SPEC, one).markdown.splitlines() if line.startswith("| Σ"))
+    assert "1st episode" not in head and "| Success rate | paper |" in head
+
+
 GOAL_KEYS = ("time_in_goal", "success_strict", "success_clean", "plan_loss_clean", "reached",
              "final_goal_error")
 GOAL = {   # (model, seed) at noise 0 -> the values of GOAL_KEYS
