@@ -73,17 +73,17 @@ test:
 smoke:
 	for m in rce e2c oracle random; do rce-bench run model=$$m env=planar profile=smoke || exit 1; done
 
-# The benchmark (bench/perf.py): every part on every env takes about half an hour on 2 CPUs, most
+# The benchmark (bench/tools/perf.py): every part on every env takes about half an hour on 2 CPUs, most
 # of it the conv nets and the profile=paper end-to-end run; BENCH_ARGS narrows it.
 BENCH_ARGS ?=
 bench:
 	rce-bench perf $(BENCH_ARGS)
 
-# The one call a session holding a GPU makes (bench/gpu_check.py); DEVICE=cpu runs it here
+# The one call a session holding a GPU makes (bench/tools/gpu_check.py); DEVICE=cpu runs it here
 DEVICE ?= cuda
 GPU_CHECK_ARGS ?=
 gpu-check:
-	$(PY) -m bench.gpu_check device=$(DEVICE) $(GPU_CHECK_ARGS)
+	$(PY) -m bench.tools.gpu_check device=$(DEVICE) $(GPU_CHECK_ARGS)
 
 # Each table: the grid's size and time estimate, the sweep (resumable: rerun to finish a killed
 # one), then the table from whatever runs exist, even when some runs failed.

@@ -22,7 +22,7 @@
                                            rebuilds tables and figure3
     rce-bench diagnose RUN_DIR ... [--replan KEY=VALUE ...]
                                            a learned run's model against its planner: latent map,
-                                           open-loop drift, the episode re-planned (bench/diagnose.py)
+                                           open-loop drift, the episode re-planned (bench/tools/diagnose.py)
     rce-bench list                         the models, envs, profiles and experiments there are
     rce-bench perf [parts=...] [env=...]   the benchmark (make bench): throughput vs the matmul
                                            peak, planning, data generation, end-to-end runs
@@ -58,8 +58,8 @@ def cmd_run(args: list[str]) -> int:
         return _multirun(overrides)
     cfg = compose(overrides)
     from bench.registry import UnknownNameError
-    from bench.runner import execute_all, summary_lines
-    from bench.sweep import run_plan_line
+    from bench.runs.runner import execute_all, summary_lines
+    from bench.experiments.sweep import run_plan_line
 
     try:
         validate(cfg)
@@ -95,7 +95,7 @@ def check_hardware(cfg) -> None:
     """The local run's early check of its device and precision (HardwareError: exit 2); sweeps
     leave it to the machine each run executes on."""
     from bench.hardware import resolve_device, resolve_precision
-    from bench.models import MODELS
+    from bench.learn.models import MODELS
 
     device = resolve_device(cfg.device)
     if MODELS.get(cfg.model.name).learned:
@@ -104,8 +104,7 @@ def check_hardware(cfg) -> None:
 
 def _multirun(overrides: list[str]) -> int:
     """A sweep: Hydra's multirun with the configured launcher (joblib, submitit, ...)."""
-    from bench import sweep
-
+    from bench.experiments import sweep
     overrides = experiment_overrides(overrides)
     check_group_overrides(overrides)
     sweep.launch(overrides)
@@ -116,7 +115,7 @@ def cmd_sweep(args: list[str]) -> int:
     """An experiment's grid: its size and time estimate, then the runs with progress."""
     from hydra.errors import HydraException
 
-    from bench import sweep
+    from bench.experiments import sweep
     from bench.config import ConfigError, validate
 
     dry_run = "--dry-run" in args
@@ -166,8 +165,7 @@ def cmd_table(args: list[str]) -> int:
     interval (bootstrap of a mean, Clopper-Pearson of a rate) in the md too (csv and tex always
     have them). Runs of one table made under different rule sets are an error that names them.
     """
-    from bench import tables
-
+    from bench.report import tables
     options = [a for a in args if a.startswith("--")]
     names = [a for a in args if "=" not in a and a not in options]
     overrides = [a for a in args if "=" in a and a not in options]
@@ -196,8 +194,7 @@ def cmd_table(args: list[str]) -> int:
 def _existing_results(results_dir: Path | str, need_runs: bool = False) -> None:
     """A results folder to read from must exist (a typo would otherwise write empty output);
     `need_runs`: and hold runs/ (compare, archive)."""
-    from bench import rundirs
-
+    from bench.runs import rundirs
     if need_runs and not rundirs.runs_root(results_dir).is_dir():
         raise UsageError(f"{str(results_dir)!r} holds no runs/ folder (give a results_dir folder)")
     if not Path(results_dir).is_dir():
@@ -207,8 +204,7 @@ def _existing_results(results_dir: Path | str, need_runs: bool = False) -> None:
 
 def _table_spec(name: str, overrides: list[str]):
     """The table's spec; without profile=..., the profile of the runs there are (if just one)."""
-    from bench import tables
-
+    from bench.report import tables
     base = [f"experiment={name}", *overrides]
     cfg = compose(base)
     if not any(override_key(o) == "profile" for o in overrides):
@@ -224,8 +220,8 @@ def _table_spec(name: str, overrides: list[str]):
 
 def cmd_calibrate(args: list[str]) -> int:
     """`rce-bench calibrate experiment=NAME [seeds=20] [KEY=VALUE ...]`: the domain's goal_kappa
-    from the oracle and random policy (bench/calibrate.py)."""
-    from bench import calibrate
+    from the oracle and random policy (bench/experiments/calibrate.py)."""
+    from bench.experiments import calibrate
     from bench.config import ConfigError, validate
 
     seeds = [a for a in args if a.startswith("seeds=")]
@@ -253,7 +249,7 @@ def cmd_calibrate(args: list[str]) -> int:
 
 def cmd_compare(args: list[str]) -> int:
     """`rce-bench compare RESULTS_A RESULTS_B [env=NAME]`: two folders' cells side by side."""
-    from bench.compare import compare
+    from bench.report.compare import compare
 
     folders = [a for a in args if "=" not in a]
     opts = dict(a.split("=", 1) for a in args if "=" in a)
@@ -273,8 +269,7 @@ def cmd_archive(args: list[str]) -> int:
     (results/reference/records/ is committed), so that `rce-bench table NAME results_dir=DEST`
     and `rce-bench figure3 ENV results_dir=DEST` rebuild the tables and figures after the run
     folders are gone."""
-    from bench import rundirs
-
+    from bench.runs import rundirs
     if len(args) != 2 or any("=" in a or a.startswith("--") for a in args):
         raise UsageError("usage: rce-bench archive RESULTS_DIR DEST (two folders: where the "
                          "runs are, and where their records go)")
@@ -296,13 +291,13 @@ def cmd_list(args: list[str]) -> int:
 
 
 def cmd_record(args: list[str]) -> int:
-    from bench.replay import cmd_record as record
+    from bench.runs.replay import cmd_record as record
 
     return record(args)
 
 
 def cmd_view(args: list[str]) -> int:
-    from bench.replay import cmd_view as view
+    from bench.runs.replay import cmd_view as view
 
     return view(args)
 
@@ -310,10 +305,10 @@ def cmd_view(args: list[str]) -> int:
 def cmd_figure(args: list[str]) -> int:
     """rce-bench figure3 ENV [results_dir=PATH] [profile=NAME]: the paper's Figure 3 from the
     runs that exist (of one profile: NAME, else the only one there is): their map cells, or
-    their checkpoints where a run has no map cell yet (bench.figures)."""
+    their checkpoints where a run has no map cell yet (bench.report.figures)."""
     from pathlib import Path as _Path
 
-    from bench.figures import figure3
+    from bench.report.figures import figure3
 
     envs = [a for a in args if "=" not in a]
     opts = dict(a.split("=", 1) for a in args if "=" in a)
@@ -337,8 +332,7 @@ def cmd_figure(args: list[str]) -> int:
 
 def cmd_perf(args: list[str]) -> int:
     """The benchmark (make bench): results/bench/<host>-<date>.json and a short table."""
-    from bench import perf
-
+    from bench.tools import perf
     try:
         return perf.main(args)
     except perf.PerfError as err:
@@ -346,9 +340,8 @@ def cmd_perf(args: list[str]) -> int:
 
 
 def cmd_report(args: list[str]) -> int:
-    """rce-bench report RESULTS_DIR [profile=NAME] [out=DIR] (bench/report.py)."""
-    from bench import report
-
+    """rce-bench report RESULTS_DIR [profile=NAME] [out=DIR] (bench/report/page.py)."""
+    from bench.report import page as report
     folders = [a for a in args if not _is_option(a, ("profile", "out"))]
     opts = dict(a.split("=", 1) for a in args if a not in folders)
     if len(folders) != 1:
@@ -370,9 +363,8 @@ def _is_option(arg: str, keys: tuple[str, ...]) -> bool:
 
 
 def cmd_diagnose(args: list[str]) -> int:
-    """bench.diagnose's command line (its own options: python -m bench.diagnose --help)."""
-    from bench import diagnose
-
+    """bench.tools.diagnose's command line (its own options: python -m bench.tools.diagnose --help)."""
+    from bench.tools import diagnose
     return diagnose.main(args)
 
 

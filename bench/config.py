@@ -15,7 +15,8 @@ from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING
 
 
-CONF_DIR = Path(__file__).resolve().parent.parent / "conf"
+REPO_ROOT = Path(__file__).resolve().parent.parent   # the checkout: conf/, requirements.lock
+CONF_DIR = REPO_ROOT / "conf"
 GROUPS = ("model", "env", "profile", "experiment")
 
 
@@ -52,14 +53,14 @@ class TransitionConfig:
 
 @dataclass
 class BlurConfig:
-    """The coarse-to-fine curriculum of the training images (bench.train.BlurCurriculum): a
+    """The coarse-to-fine curriculum of the training images (bench.learn.train.BlurCurriculum): a
     Gaussian blur of `sigma` px at the first epoch, shrinking linearly to none over the first
     `fraction` of the profile's epochs. sigma 0: off."""
     sigma: float = 0.0
     fraction: float = 0.3
 
 
-EIGENMAP_GRAPHS = ("overlap", "knn")     # env.eigenmap_graph (bench/eigenmap.py)
+EIGENMAP_GRAPHS = ("overlap", "knn")     # env.eigenmap_graph (bench/learn/eigenmap.py)
 ROLLOUT_TARGETS = ("fixed", "trained")   # env.rollout_targets (rce.latent.LatentModel.rollout_nll)
 
 
@@ -75,7 +76,7 @@ class EnvConfig:
     transition: TransitionConfig = field(default_factory=TransitionConfig)
     physics: Dict[str, Any] = field(default_factory=dict)       # domain parameters
     blur: BlurConfig = field(default_factory=BlurConfig)        # training-image curriculum
-    eigenmap_epochs: int = 0               # encoder started on the data's eigenmap (bench/eigenmap.py); 0: off
+    eigenmap_epochs: int = 0               # encoder started on the data's eigenmap (bench/learn/eigenmap.py); 0: off
     eigenmap_graph: str = "overlap"        # its graph: overlap (shared moving pixels) | knn (pixel-space neighbours)
     eigenmap_neighbours: int = 15          # knn: k (pendulum quick: docs/findings/pendulum.md)
     rollout_steps: int = 1                 # K > 1: training samples go on for K steps and the loss adds the
@@ -112,7 +113,7 @@ class ProfileConfig:
 
 @dataclass
 class PlanConfig:
-    """The latent planner (bench.policies.LatentMPCPolicy, bench.planning.ilqr). The latent
+    """The latent planner (bench.planning.policies.LatentMPCPolicy, bench.planning.ilqr). The latent
     cost's Q_z and R_z by `latent_cost` (LATENT_COSTS):
       normalised: Q_z = latent_q I / |z_start - z_goal|^2, R_z = latent_r I / |u_max|^2;
       fixed:      Q_z = latent_q I, R_z = latent_r I (raw units; PCC-pytorch: latent_q 10 planar,
@@ -151,7 +152,7 @@ class ExperimentConfig:
     models: str = ""                       # the compared models: rce,e2c
     references: str = ""                   # the reference rows: oracle,random
     noise: str = ""                        # the table's noise levels: 0,1,2,5
-    paper: List[Dict[str, Any]] = field(default_factory=list)   # the paper's rows (bench/tables.py)
+    paper: List[Dict[str, Any]] = field(default_factory=list)   # the paper's rows (bench/report/tables.py)
 
 
 @dataclass

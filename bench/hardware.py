@@ -1,6 +1,6 @@
 """What the machine a run executes on offers: its device, and whether it has fast bf16.
 
-Checked where a run executes (bench.runner), not where a sweep is submitted: a cluster's login
+Checked where a run executes (bench.runs.runner), not where a sweep is submitted: a cluster's login
 node has no GPU, and a job that lands on a node without the device fails that run with the
 reason in its metrics.json. `rce-bench run` checks the same thing first, before any work.
 """

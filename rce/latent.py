@@ -36,7 +36,7 @@ class LatentModel(nn.Module):
     n_z: int
     n_u: int
     autocast_dtype: torch.dtype | None = None
-    rollout_weight: float = 0.0   # env.rollout_weight, set by bench.models.build_model
+    rollout_weight: float = 0.0   # env.rollout_weight, set by bench.learn.models.build_model
     rollout_targets: str = "fixed"  # env.rollout_targets: fixed | trained (rollout_nll)
     warmup_epochs: int = 0        # profile.warmup_epochs: reconstruction only for these first epochs
     prior_kl_weight: float = 0.0  # profile.prior_kl: weight of KL(q(z|x_t) || N(0, I)) (loss)

@@ -3,9 +3,9 @@ import json
 
 import pytest
 
-from bench.calibrate import LADDER, markdown, thresholds
+from bench.experiments.calibrate import LADDER, markdown, thresholds
 from bench.cli import compose, main
-from bench.runner import execute
+from bench.runs.runner import execute
 
 
 def test_thresholds_are_19_and_4_of_20():

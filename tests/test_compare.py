@@ -1,7 +1,7 @@
 """`rce-bench compare`: two result folders' cells side by side, with the one-std criterion."""
 
 from bench.cli import main
-from bench.compare import compare
+from bench.report.compare import compare
 from tests.test_tables import write_run
 
 

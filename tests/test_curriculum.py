@@ -1,4 +1,4 @@
-"""The coarse-to-fine training-image curriculum (bench.train.BlurCurriculum, env.blur)."""
+"""The coarse-to-fine training-image curriculum (bench.learn.train.BlurCurriculum, env.blur)."""
 from __future__ import annotations
 
 import pytest
@@ -6,8 +6,8 @@ import torch
 
 from bench.cli import compose
 from bench.config import ConfigError, validate
-from bench.runner import curriculum
-from bench.train import BlurCurriculum, gaussian_blur
+from bench.runs.runner import curriculum
+from bench.learn.train import BlurCurriculum, gaussian_blur
 
 
 def test_blur_of_a_point_is_a_normalised_gaussian_of_that_std():

@@ -2,7 +2,7 @@
 import numpy as np
 import torch
 
-from bench.data import generate, load_or_generate
+from bench.domains.data import generate, load_or_generate
 from bench.domains import build_domain
 
 

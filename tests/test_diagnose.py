@@ -1,4 +1,4 @@
-"""bench.diagnose: the read-out is exact where the map is affine, and a run's numbers hang together."""
+"""bench.tools.diagnose: the read-out is exact where the map is affine, and a run's numbers hang together."""
 from __future__ import annotations
 
 import io
@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from bench.cli import main
-from bench.diagnose import KnnReadout, diagnose, feature_error
-from bench.evaluate import AffineReadout
+from bench.tools.diagnose import KnnReadout, diagnose, feature_error
+from bench.metrics.evaluate import AffineReadout
 
 SMOKE = ["env=pendulum", "profile=smoke", "progress=false", "threads=1", "record=false"]
 
@@ -45,8 +45,7 @@ def test_a_runs_diagnosis_agrees_with_its_metrics(tmp_path):
     run = tmp_path / "runs" / "smoke" / "pendulum" / "rce" / "noise=0" / "seed=0"
     out = io.StringIO()
     d = diagnose(run, steps=3, n_starts=20, out=out)
-    from bench import rundirs
-
+    from bench.runs import rundirs
     metrics = rundirs.read_metrics(run)
     assert np.mean(d["latent_r2"]) == pytest.approx(metrics["latent_r2"], abs=1e-6)
     assert len(d["open_loop"]) == len(d["encoder_floor"]) == 4
@@ -77,10 +76,10 @@ def test_a_run_without_a_model_is_refused(tmp_path):
 def test_sampled_losses_are_reproducible_and_equal_the_mean_ones_without_variance(tmp_path, monkeypatch):
     import torch
 
-    from bench.data import load_or_generate
+    from bench.domains.data import load_or_generate
     from bench.domains import domain_of
-    from bench.evaluate import prediction_losses
-    from bench.models import build_model
+    from bench.metrics.evaluate import prediction_losses
+    from bench.learn.models import build_model
     from bench.cli import compose
 
     cfg = compose(["model=e2c", *SMOKE])
@@ -99,8 +98,8 @@ def test_sampled_losses_are_reproducible_and_equal_the_mean_ones_without_varianc
 
 
 def test_replanning_as_run_gives_the_runs_episode_and_other_settings_apply(tmp_path):
-    from bench import rundirs
-    from bench.diagnose import replan_summary, replan_with
+    from bench.runs import rundirs
+    from bench.tools.diagnose import replan_summary, replan_with
 
     assert main(["run", "model=e2c", *SMOKE, f"results_dir={tmp_path}"]) == 0
     run = rundirs.run_path(tmp_path, "smoke", "pendulum", "e2c", 0, 0)
@@ -138,8 +137,8 @@ def test_replanning_as_run_gives_the_runs_episode_and_other_settings_apply(tmp_p
 
 
 def test_eigenmap_targets_are_scored_against_the_state_per_graph(tmp_path):
-    from bench import rundirs
-    from bench.diagnose import eigenmap_r2
+    from bench.runs import rundirs
+    from bench.tools.diagnose import eigenmap_r2
 
     assert main(["run", "model=e2c", *SMOKE, f"results_dir={tmp_path}"]) == 0
     run = rundirs.run_path(tmp_path, "smoke", "pendulum", "e2c", 0, 0)

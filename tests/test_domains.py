@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 import torch
 
-from bench.data import generate
+from bench.domains.data import generate
 from bench.domains import DOMAINS, build_domain
-from bench.gym import env_config
+from bench.domains.gym import env_config
 
 NAMES = DOMAINS.names()
 _CACHE: dict = {}
@@ -173,7 +173,7 @@ def test_the_dm_env_episode_is_the_configs_horizon_T(name):
 def test_the_image_side_is_a_domain_parameter_and_quick_renders_smaller(name, paper, quick):
     from bench.cli import compose
     from bench.domains import domain_of
-    from bench.models import build_model
+    from bench.learn.models import build_model
 
     for profile, side in (("paper", paper), ("quick", quick)):
         cfg = compose([f"env={name}", f"profile={profile}", "model=rce"])

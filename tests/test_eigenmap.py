@@ -1,4 +1,4 @@
-"""The eigenmap start of the encoder (bench/eigenmap.py, env.eigenmap_epochs)."""
+"""The eigenmap start of the encoder (bench/learn/eigenmap.py, env.eigenmap_epochs)."""
 from __future__ import annotations
 
 import numpy as np
@@ -8,9 +8,9 @@ from omegaconf import OmegaConf
 
 from bench.cli import compose
 from bench.config import ConfigError, validate
-from bench.data import Dataset
-from bench.eigenmap import eigenmap, fit_encoder_to
-from bench.evaluate import linear_r2
+from bench.domains.data import Dataset
+from bench.learn.eigenmap import eigenmap, fit_encoder_to
+from bench.metrics.evaluate import linear_r2
 from rce.model import RCE
 
 SIDE = 16
@@ -98,8 +98,8 @@ def test_the_knn_graph_maps_overlapping_images_onto_their_circle():
         eigenmap(data, 2)                                          # the overlap graph refuses them
     targets, mask = eigenmap(data, 2, graph="knn", neighbours=8)
     assert mask.all()
-    from bench.eigenmap import _knn_graph
-    from bench.data import as_float_images
+    from bench.learn.eigenmap import _knn_graph
+    from bench.domains.data import as_float_images
     w = _knn_graph(as_float_images(data.x).reshape(len(data), -1), 8)
     assert (w != w.T).nnz == 0 and w.diagonal().sum() == 0   # undirected, no self-loops
     # the circle's first two Laplacian eigenvectors are its cosine and sine: an affine read-out
@@ -141,7 +141,7 @@ def test_a_negative_eigenmap_epochs_is_rejected_and_planar_has_it_off():
 @pytest.mark.parametrize("parallel", [1, 2])
 def test_a_run_with_the_eigenmap_start_records_its_fit(tmp_path, parallel):
     """Both trainers' paths (one seed, a parallel group) start the encoder on the eigenmap."""
-    from bench.runner import execute_all
+    from bench.runs.runner import execute_all
 
     cfg = compose(["model=e2c", "env=planar", "profile=smoke", "env.eigenmap_epochs=2",
                    f"train.parallel_seeds={parallel}", "record=false", "progress=false",
@@ -155,7 +155,7 @@ def test_a_run_with_the_eigenmap_start_records_its_fit(tmp_path, parallel):
 
 
 def test_a_pendulum_run_starts_from_the_knn_eigenmap(tmp_path):
-    from bench.runner import execute_all
+    from bench.runs.runner import execute_all
 
     cfg = compose(["model=rce", "env=pendulum", "profile=smoke", "env.eigenmap_epochs=2",
                    "env.eigenmap_graph=knn", "record=false", "progress=false",

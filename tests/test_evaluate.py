@@ -1,7 +1,7 @@
 """latent_r2: the affine read-out of the state from the latent means."""
 import torch
 
-from bench.evaluate import linear_r2
+from bench.metrics.evaluate import linear_r2
 
 
 def test_linear_r2_is_one_for_an_affine_embedding_and_low_for_noise():

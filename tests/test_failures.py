@@ -5,11 +5,11 @@ import re
 
 import pytest
 
-import bench.recording as recording
-import bench.runner as runner
+import bench.runs.recording as recording
+import bench.runs.runner as runner
 from bench.cli import compose, main
-from bench.sweep import run_plan_line
-from bench.train import TrainProgress
+from bench.experiments.sweep import run_plan_line
+from bench.learn.train import TrainProgress
 
 SMOKE = ["env=planar", "profile=smoke", "progress=false", "threads=1"]
 
@@ -83,7 +83,7 @@ def test_training_without_a_terminal_logs_epoch_loss_elapsed_and_eta(tmp_path, m
 
 def test_the_eta_exists_after_the_first_batch(monkeypatch):
     clock = iter([100.0, 102.0])
-    monkeypatch.setattr("bench.train.time.perf_counter", lambda: next(clock))
+    monkeypatch.setattr("bench.learn.train.time.perf_counter", lambda: next(clock))
     meter = TrainProgress("t", epochs=10, batches_per_epoch=5, progress=False)
     assert meter.eta(100.0) is None
     meter.done += 1
@@ -111,9 +111,9 @@ def test_without_a_terminal_the_first_progress_line_comes_within_10_s(monkeypatc
     import logging
 
     now = [0.0]
-    monkeypatch.setattr("bench.train.time.perf_counter", lambda: now[0])
+    monkeypatch.setattr("bench.learn.train.time.perf_counter", lambda: now[0])
     meter = TrainProgress("train", epochs=100, batches_per_epoch=50, progress=False)
-    with caplog.at_level(logging.INFO, logger="bench.train"):
+    with caplog.at_level(logging.INFO, logger="bench.learn.train"):
         for t in (3.0, 9.0, 10.5, 30.0, 69.0, 71.0):
             now[0] = t
             meter.batch(0, lambda: 1.0)

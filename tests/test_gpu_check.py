@@ -5,9 +5,7 @@ import subprocess
 
 import pytest
 
-from bench import gpu_check
-
-
+from bench.tools import gpu_check
 def test_bad_options_say_what_is_valid():
     for args, needle in ((["device=tpu"], "valid: cuda, cpu"), (["smoke_envs=maze"], "unknown smoke_envs 'maze'"),
                          (["conv_epochs=0"], "valid: an integer >= 1"), (["n_train=x"], "valid: an integer"),

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-import bench.gym  # noqa: F401  (registers the envs)
+import bench.domains.gym  # noqa: F401  (registers the envs)
 from bench.domains import DOMAINS
-from bench.gym import ENV_IDS
+from bench.domains.gym import ENV_IDS
 
 
 def test_every_domain_is_registered():

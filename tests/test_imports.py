@@ -39,10 +39,12 @@ def test_the_contract_holds_on_this_checkout(tmp_path):
 
 
 @pytest.mark.parametrize("module, line, broken", [
-    # rundirs -> runner -> rundirs: a cycle, and a lower layer importing a higher one
-    ("rundirs", "from bench import runner  # noqa\n", ("no import cycle", "bench is layered")),
+    # rundirs -> runner -> rundirs: a cycle inside one package
+    ("runs/rundirs", "from bench.runs import runner  # noqa\n", ("no import cycle",)),
+    # the planner importing a run: a lower layer importing a higher one
+    ("planning/episodes", "from bench.runs import runner  # noqa\n", ("bench is layered",)),
     # a library module importing the command line
-    ("tables", "import bench.cli  # noqa\n", ("only the command line imports", "bench is layered")),
+    ("report/tables", "import bench.cli  # noqa\n", ("only the command line imports", "bench is layered")),
 ])
 def test_the_contract_fails_when_a_cycle_or_a_cli_import_is_added_back(tmp_path, module, line, broken):
     root = copy_of_bench(tmp_path)

@@ -163,10 +163,10 @@ def test_each_model_trains_a_float64_step(name):
     """The models are dtype-generic: model.double() trains in float64 (gradient checks in double
     precision, as PCC-pytorch runs by default), its loss and gradients float64 throughout."""
     from bench.cli import compose
-    from bench.data import load_or_generate
+    from bench.domains.data import load_or_generate
     from bench.domains import domain_of
-    from bench.models import build_model
-    from bench.train import make_optimizer, train_step
+    from bench.learn.models import build_model
+    from bench.learn.train import make_optimizer, train_step
 
     cfg = compose([f"model={name}", "env=planar", "profile=smoke"])
     domain = domain_of(cfg, 0.0)

@@ -1,4 +1,4 @@
-"""Parallel seeds (bench/parallel.py): each seed of a vmapped group is the sequential run of it,
+"""Parallel seeds (bench/learn/parallel.py): each seed of a vmapped group is the sequential run of it,
 up to the reparameterization noise, which is independent per seed."""
 from __future__ import annotations
 
@@ -9,9 +9,9 @@ import torch
 from omegaconf import OmegaConf
 
 from baselines.e2c import E2C
-from bench.data import Dataset
-from bench.parallel import train_parallel
-from bench.train import BlurCurriculum, TrainingDiverged, TrainResult, train
+from bench.domains.data import Dataset
+from bench.learn.parallel import train_parallel
+from bench.learn.train import BlurCurriculum, TrainingDiverged, TrainResult, train
 from rce.model import RCE
 
 NET = OmegaConf.create({"kind": "mlp", "encoder_hidden": [16, 16], "decoder_hidden": [16, 16]})
@@ -38,7 +38,7 @@ def dataset(seed: int, n: int = 40) -> Dataset:
 
 
 def model(cls, seed: int):
-    torch.manual_seed(seed)   # as bench.runner builds a run's model
+    torch.manual_seed(seed)   # as bench.runs.runner builds a run's model
     return cls(obs_shape=SHAPE, n_u=2, n_z=2, net=NET, transition=TRANSITION)
 
 

@@ -7,7 +7,7 @@ import json
 import pytest
 import torch
 
-from bench import perf
+from bench.tools import perf
 from bench.hardware import fast_bf16
 
 

@@ -8,7 +8,7 @@ import pytest
 from dm_env import test_utils
 
 from bench.domains.base import DOMAINS, build_domain
-from bench.data import cache_key
+from bench.domains.data import cache_key
 from bench.domains.planar import OBSTACLE_CENTRES, Planar, PlanarBlocking
 
 SIZE = 40

@@ -1,7 +1,7 @@
-"""The planar map diagnostics (bench/planar_maps.py): winding number and per-coordinate R^2."""
+"""The planar map diagnostics (bench/tools/planar_maps.py): winding number and per-coordinate R^2."""
 import numpy as np
 
-from bench.planar_maps import CENTRE, per_coordinate_r2, radius_correlation, ring_profile
+from bench.tools.planar_maps import CENTRE, per_coordinate_r2, radius_correlation, ring_profile
 
 
 def _positions(n=4000, seed=0):

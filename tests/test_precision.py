@@ -8,11 +8,11 @@ from torch.utils._python_dispatch import TorchDispatchMode
 
 import bench.hardware as hardware
 from bench.cli import compose, main
-from bench.data import generate
+from bench.domains.data import generate
 from bench.domains import domain_of
 from bench.hardware import HardwareError, resolve_precision
-from bench.models import build_model
-from bench.train import make_optimizer, mixed_precision, train_step
+from bench.learn.models import build_model
+from bench.learn.train import make_optimizer, mixed_precision, train_step
 
 MATMULS = {"mm", "addmm", "bmm", "convolution", "linear", "matmul", "baddbmm"}
 
@@ -144,7 +144,7 @@ def test_device_is_checked_where_the_run_executes_not_where_a_sweep_is_submitted
     assert main(["sweep", "--dry-run", *args]) == 0
     assert "table1 (planar, profile smoke)" in capsys.readouterr().out
     # the job that lands on a machine without the device: a failed run with the reason
-    from bench.runner import execute
+    from bench.runs.runner import execute
 
     cfg = compose(["model=rce", "profile=smoke", "device=cuda", f"results_dir={tmp_path}"])
     metrics = execute(cfg)

@@ -5,12 +5,12 @@ import pytest
 import torch
 
 from bench.cli import compose
-from bench.data import generate, load_or_generate
+from bench.domains.data import generate, load_or_generate
 from bench.domains import domain_of
 from bench.domains.planar import Planar
-from bench.evaluate import latent_means, planning_inputs
-from bench.models import build_model
-from bench.policies import LatentMPCPolicy
+from bench.metrics.evaluate import latent_means, planning_inputs
+from bench.learn.models import build_model
+from bench.planning.policies import LatentMPCPolicy
 
 SMOKE = ["model=rce", "env=planar", "profile=smoke"]
 
@@ -87,7 +87,7 @@ def test_planning_inputs_give_the_latent_means_covariance_only_when_whitened(smo
 def _one_step(cfg_overrides, epoch):
     """The smoke RCE model after one Adam step at `epoch` of 2 under the given recipe: (the
     parameters before, after, the loss terms)."""
-    from bench.train import make_optimizer, train_step
+    from bench.learn.train import make_optimizer, train_step
 
     cfg = compose(SMOKE + cfg_overrides)
     domain = domain_of(cfg, 0.0)

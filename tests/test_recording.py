@@ -13,17 +13,17 @@ from PIL import Image
 
 from bench.cli import UsageError, compose
 from bench.config import derived_sizes
-from bench.data import load_or_generate
+from bench.domains.data import load_or_generate
 from bench.domains import domain_of
-from bench.episodes import run_episodes
-from bench import rundirs
-from bench.figures import CELL_INCHES, DPI, FIGURE3_MODELS, figure3
-from bench.models import build_model
-from bench.policies import LatentMPCPolicy, OracleMPCPolicy
-from bench.recording import (IMAGE_STRIP, LATENT_MAP_FILE, PNG_DPI, PNG_INCHES, PROBE_STEPS,
+from bench.planning.episodes import run_episodes
+from bench.runs import rundirs
+from bench.report.figures import CELL_INCHES, DPI, FIGURE3_MODELS, figure3
+from bench.learn.models import build_model
+from bench.planning.policies import LatentMPCPolicy, OracleMPCPolicy
+from bench.runs.recording import (IMAGE_STRIP, LATENT_MAP_FILE, PNG_DPI, PNG_INCHES, PROBE_STEPS,
                              RECORDING_FILE, Projection, map_cell, map_colors, map_states,
                              record_run, rerun_command, rerun_env)
-from bench.replay import cmd_record, cmd_view, load_run
+from bench.runs.replay import cmd_record, cmd_view, load_run
 
 SMOKE = ["model=rce", "env=planar", "profile=smoke"]
 HISTORY = [{"epoch": 0, "loss": 3.0, "bce_next": 2.0, "nll_z": 1.0, "seconds": 0.1},
@@ -285,7 +285,7 @@ def test_domains_without_a_map_of_their_own_get_a_fixed_draw_coloured_by_two_coo
 def test_the_planners_generator_is_saved_with_the_run_and_old_checkpoints_replay_the_draws(finished_run):
     """The final checkpoint holds the planner's generator state; it equals the state the trainer's
     draws lead to, which is how a checkpoint made before (without it) is still replayed."""
-    from bench.replay import planning_generator
+    from bench.runs.replay import planning_generator
 
     run = load_run(finished_run)
     assert "plan_generator" in run.checkpoint

@@ -103,7 +103,7 @@ def test_a_checkpoint_holding_code_is_refused(tmp_path):
     """weights_only loading: a checkpoint that would unpickle an arbitrary object is an error."""
     import torch
 
-    from bench.rundirs import CheckpointError, load_checkpoint
+    from bench.runs.rundirs import CheckpointError, load_checkpoint
 
     path = tmp_path / "checkpoint.pt"
     torch.save({"model": {}, "payload": Exploit()}, path)
@@ -143,7 +143,7 @@ def test_a_nearly_full_disk_fails_before_training(tmp_path, monkeypatch):
     from collections import namedtuple
 
     from bench.cli import compose
-    from bench.runner import preflight
+    from bench.runs.runner import preflight
 
     usage = namedtuple("usage", "total used free")
     monkeypatch.setattr(shutil, "disk_usage", lambda path: usage(10**9, 10**9 - 10**6, 10**6))

@@ -3,7 +3,7 @@ import json
 
 import pytest
 
-from bench import report
+from bench.report import page as report
 from bench.cli import main
 from tests.test_tables import write_run
 
@@ -36,8 +36,7 @@ def test_the_page_holds_the_tables_plots_verdicts_and_provenance(tmp_path):
 
 def test_a_claim_is_shown_only_where_rce_is_better_at_every_noise_level(tmp_path):
     from bench.config import compose
-    from bench import tables
-
+    from bench.report import tables
     spec = tables.TableSpec.from_config(compose(["experiment=table1", "profile=quick"]))
     spec = tables.TableSpec(**{**spec.__dict__, "noise": (0.0, 1.0)})
     _grid(tmp_path, {("rce", 1): [25, 26, 24, 25, 27], ("e2c", 1): [60, 62, 61, 63, 59]})

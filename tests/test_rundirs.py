@@ -1,4 +1,4 @@
-"""The results layout (bench.rundirs, SPEC section 5): one owner, a profile level, old runs kept."""
+"""The results layout (bench.runs.rundirs, SPEC section 5): one owner, a profile level, old runs kept."""
 from __future__ import annotations
 
 import json
@@ -8,7 +8,9 @@ from pathlib import Path
 
 import pytest
 
-from bench import rundirs, sweep
+from bench.runs import rundirs
+
+from bench.experiments import sweep
 from bench.cli import compose, main
 from tests.test_tables import write_run
 

@@ -6,8 +6,8 @@ from omegaconf import OmegaConf
 from bench.config import PlanConfig
 from bench.domains import build_domain
 from bench.domains.base import success_from_trajectory
-from bench.episodes import planning_loss, run_episodes
-from bench.policies import OracleMPCPolicy, RandomPolicy
+from bench.planning.episodes import planning_loss, run_episodes
+from bench.planning.policies import OracleMPCPolicy, RandomPolicy
 
 PLAN = OmegaConf.structured(PlanConfig)   # the schema's planner defaults
 
@@ -44,7 +44,7 @@ def test_the_goal_region_widens_with_the_noise_and_the_strict_rule_does_not():
 
 
 def test_episode_metrics_from_synthetic_trajectories():
-    from bench.episodes import score
+    from bench.planning.episodes import score
 
     d = build_domain("planar", {"goal_kappa": 1.0}, 1.0)          # r_0 = 2 px, r(1) = 3 px
     goal = np.array([[30.0, 30.0]])
@@ -113,7 +113,7 @@ def test_the_noise_free_episode_is_the_noise_0_runs_episode(tmp_path):
     """success_clean / plan_loss_clean: the same planner from the same start to the same goal on
     the noise-free system, i.e. what the noise-0 run of the same seed plans."""
     from bench.config import compose
-    from bench.runner import execute
+    from bench.runs.runner import execute
 
     def run(noise):
         return execute(compose(["model=oracle", f"noise={noise}", "seed=3", "profile=quick",

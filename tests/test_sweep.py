@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from bench import sweep
+from bench.experiments import sweep
 from bench.cli import compose, main
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -57,7 +57,7 @@ def test_grid_size_and_estimate_follow_the_experiment_and_profile(tmp_path):
 
 
 def test_run_key_path_is_the_runners_run_dir(tmp_path):
-    from bench.rundirs import run_dir
+    from bench.runs.rundirs import run_dir
 
     cfg = compose(["experiment=table1", "model=e2c", "noise=2", "seed=3", f"results_dir={tmp_path}"])
     assert sweep.RunKey("planar", "e2c", 2.0, 3).path(tmp_path, cfg.profile.name) == run_dir(cfg)
@@ -194,8 +194,7 @@ def test_sigterm_stops_the_sweep_and_its_workers(tmp_path):
 
 
 def test_estimate_times_runs_of_the_precision_the_sweep_trains_in(tmp_path):
-    from bench import rundirs
-
+    from bench.runs import rundirs
     for model, precision, seconds in (("rce", "fp32", 100.0), ("oracle", "fp32", 2.0)):
         path = rundirs.run_path(tmp_path, "quick", "planar", model, 0.0, 0)
         path.mkdir(parents=True)
@@ -214,7 +213,7 @@ def test_estimate_times_runs_of_the_precision_the_sweep_trains_in(tmp_path):
 
 
 def test_the_estimate_counts_each_runs_start_up_beside_its_own_seconds():
-    from bench.sweep import RUN_OVERHEAD_SECONDS, STARTUP_SECONDS, Plan, RunKey
+    from bench.experiments.sweep import RUN_OVERHEAD_SECONDS, STARTUP_SECONDS, Plan, RunKey
 
     runs = [RunKey("planar", "oracle", 0.0, s) for s in range(8)]
     plan = Plan(name="t", env="planar", profile="smoke", results_dir="r", runs=runs)

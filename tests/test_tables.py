@@ -12,7 +12,7 @@ from omegaconf import OmegaConf
 from scipy.special import stdtr
 from scipy.stats import binomtest, bootstrap
 
-from bench.tables import (LEGACY_RULES, METRICS, TIDY_METRICS, MixedRulesError, TableSpec, build,
+from bench.report.tables import (LEGACY_RULES, METRICS, TIDY_METRICS, MixedRulesError, TableSpec, build,
                           collect)
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -407,7 +407,7 @@ def test_a_record_without_its_keys_is_skipped_with_one_warning_naming_it(tmp_pat
     write_run(tmp_path, "rce", 0, 0, (1.0, 2.0, 3.0, 1.0))
     bad = write_run(tmp_path, "e2c", 0, 0, (1.0, 2.0, 3.0, 1.0))
     (bad / "metrics.json").write_text(json.dumps({"status": "ok", "plan_loss": 3.0}))
-    with caplog.at_level(logging.WARNING, logger="bench.tables"):
+    with caplog.at_level(logging.WARNING, logger="bench.report.tables"):
         frame = collect(tmp_path)
     assert set(frame["model"]) == {"rce"}
     warnings = [r.getMessage() for r in caplog.records]

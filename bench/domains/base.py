@@ -70,7 +70,7 @@ class Domain(abc.ABC):
         return rng.uniform(self.action_low, self.action_high, size=(n, self.action_dim))
 
     def data_actions(self, rng: np.random.Generator, s: np.ndarray) -> np.ndarray:
-        """The actions [n, du] of the training data from states s [n, ds] (bench.data.generate):
+        """The actions [n, du] of the training data from states s [n, ds] (bench.domains.data.generate):
         uniform in the box by default (the same draws as `sample_actions`)."""
         return self.sample_actions(rng, len(s))
 

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from bench import rundirs
+from bench.runs import rundirs
 from bench.config import noise_label
 from bench.io import atomic_write_text
 

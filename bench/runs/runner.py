@@ -1,9 +1,9 @@
 """One run = (model, env, noise, seed): data, training, evaluation, planning, outputs.
 
-plan_episode (bench.episodes) is re-exported for the callers that know it from here.
+plan_episode (bench.planning.episodes) is re-exported for the callers that know it from here.
 
-Everything a run writes goes first into its stage folder (bench.rundirs.stage_dir), each file
-atomically, and the folder is renamed to the run's fixed path (bench.rundirs.run_dir) only when
+Everything a run writes goes first into its stage folder (bench.runs.rundirs.stage_dir), each file
+atomically, and the folder is renamed to the run's fixed path (bench.runs.rundirs.run_dir) only when
 the run is complete (status ok or failed), so a kill never leaves a run that looks done.
 """
 from __future__ import annotations
@@ -22,23 +22,23 @@ import torch
 from tqdm.auto import tqdm
 
 from bench.config import derived_sizes, validate
-from bench.data import load_or_generate
+from bench.domains.data import load_or_generate
 from bench.domains import build_domain, domain_of
-from bench.eigenmap import eigenmap, fit_encoder_to
-from bench.episodes import plan_episode
+from bench.learn.eigenmap import eigenmap, fit_encoder_to
+from bench.planning.episodes import plan_episode
 from bench.hardware import HardwareError, resolve_device, resolve_precision
-from bench.evaluate import latent_means, linear_r2, planning_inputs, prediction_losses
+from bench.metrics.evaluate import latent_means, linear_r2, planning_inputs, prediction_losses
 from bench.io import check_writable
-from bench.models import MODELS, build_model
-from bench.parallel import train_parallel
-from bench.recording import ArtifactsFailed, map_cell, record_run
-from bench.rundirs import (MAP_CELL, CheckpointError, cache_dir, checkpoint_path, differences,
+from bench.learn.models import MODELS, build_model
+from bench.learn.parallel import train_parallel
+from bench.runs.recording import ArtifactsFailed, map_cell, record_run
+from bench.runs.rundirs import (MAP_CELL, CheckpointError, cache_dir, checkpoint_path, differences,
                            existing_run_of, group_checkpoint, has_config, identity,
                            load_checkpoint, load_config, read_metrics, run_dir, save_checkpoint,
                            stage_dir, versions, write_config, write_map_cell, write_metrics,
                            write_train_log)
-from bench.stages import stage
-from bench.train import BlurCurriculum, TrainingDiverged, history_csv, train
+from bench.runs.stages import stage
+from bench.learn.train import BlurCurriculum, TrainingDiverged, history_csv, train
 
 log = logging.getLogger(__name__)
 
@@ -143,7 +143,7 @@ def training_options(cfg) -> dict:
 
 def execute_seeds(cfg) -> list[dict]:
     """Seeds cfg.seed .. cfg.seed + train.parallel_seeds - 1 (not past train.last_seed) of one
-    learned model, trained in one process (bench.parallel), then each evaluated, planned and written to its own run directory,
+    learned model, trained in one process (bench.learn.parallel), then each evaluated, planned and written to its own run directory,
     exactly as a sequential run's. Finished seeds are skipped; a killed group resumes from its
     checkpoint (`seeds=<first>-<last>.group_checkpoint.pt` beside the run folders)."""
     stop = int(cfg.seed) + int(cfg.train.parallel_seeds)
@@ -291,7 +291,7 @@ def _load_data(run: _Run):
 
 def _eigenmap_start(run: _Run, train_set) -> None:
     """env.eigenmap_epochs > 0: the encoder's means fitted to the training data's eigenmap
-    before training (bench/eigenmap.py); its own data order, so training's is unchanged."""
+    before training (bench/learn/eigenmap.py); its own data order, so training's is unchanged."""
     epochs = int(run.cfg.env.eigenmap_epochs)
     if epochs <= 0:
         return

@@ -4,7 +4,7 @@ The N models' parameters are stacked along a new first axis (torch.func.stack_mo
 and the loss is vmapped over them, so each network layer is one batched matmul over the seeds
 instead of N small ones, and one fused Adam step updates all of them. Each seed keeps what a
 sequential run of it has: its own initial weights (the caller builds each model after
-torch.manual_seed(seed), as bench.runner does), its own dataset and its own data order (its own
+torch.manual_seed(seed), as bench.runs.runner does), its own dataset and its own data order (its own
 generator); Adam and weight decay are elementwise, so the stacked optimizer is each seed's own
 Adam. Only the reparameterization noise differs: vmap draws it independently per seed
 (randomness="different") from the process's RNG, so a seed's result matches a sequential run of
@@ -21,8 +21,8 @@ import torch
 from torch import Tensor, nn
 from torch.func import functional_call, stack_module_state, vmap
 
-from bench.data import Dataset, as_float_images
-from bench.train import (BlurCurriculum, TrainingDiverged, TrainResult, cuda_rng_state, fit,
+from bench.domains.data import Dataset, as_float_images
+from bench.learn.train import (BlurCurriculum, TrainingDiverged, TrainResult, cuda_rng_state, fit,
                          make_optimizer, restore_cuda_rng)
 from rce.latent import LatentModel
 
@@ -96,7 +96,7 @@ class SeedStack:
 
 
 class Stacked:
-    """The learner bench.train.fit drives for N seeds at once: a SeedStack, the seeds' stacked
+    """The learner bench.learn.train.fit drives for N seeds at once: a SeedStack, the seeds' stacked
     datasets and their generators (each seed's own data order)."""
 
     def __init__(self, stack: SeedStack, datasets: Sequence[Dataset],
@@ -151,7 +151,7 @@ def train_parallel(models: Sequence[LatentModel], datasets: Sequence[Dataset],
                    resume: dict | None = None, curriculum: BlurCurriculum = BlurCurriculum(),
                    precision: str = "fp32") -> list[TrainResult | TrainingDiverged]:
     """Train models[i] on datasets[i] in the order drawn from generators[i], all at once, in
-    bench.train.fit's epoch loop.
+    bench.learn.train.fit's epoch loop.
 
     Returns one entry per seed: its TrainResult (history, seconds, final_state in the sequential
     trainer's format, so the run's checkpoint.pt is the same kind of file), or the

@@ -8,7 +8,7 @@ import torch
 
 from bench.config import derived_sizes
 from bench.domains.base import Domain, success_from_trajectory
-from bench.policies import Policy
+from bench.planning.policies import Policy
 
 
 @dataclass
@@ -69,7 +69,7 @@ def plan_episode(cfg, domain, entry, model, generator, device, progress=None, la
     """The run's planning episodes: (EpisodeResult, the policy's trace). Deterministic given the
     seed and the generator's state (the iLQR's random initial actions). `latent_cov`: the
     covariance of the model's latent means, for plan.latent_cost=whitened
-    (bench.evaluate.planning_inputs)."""
+    (bench.metrics.evaluate.planning_inputs)."""
     sizes = derived_sizes(cfg)
     rng = np.random.default_rng([cfg.seed, 7])  # the real system's noise and the task draw
     start, goal = domain.start_goal(rng, cfg.plan.episodes)

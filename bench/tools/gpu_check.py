@@ -1,6 +1,6 @@
-"""`make gpu-check` (`python -m bench.gpu_check`): what a session that holds a GPU runs in one call.
+"""`make gpu-check` (`python -m bench.tools.gpu_check`): what a session that holds a GPU runs in one call.
 
-    python -m bench.gpu_check [device=cuda] [smoke_envs=planar,pendulum,cartpole,arm]
+    python -m bench.tools.gpu_check [device=cuda] [smoke_envs=planar,pendulum,cartpole,arm]
                               [paper_envs=planar,cartpole,arm] [planar_epochs=500]
                               [conv_epochs=2] [n_train=0] [T=0] [out=DIR]
 
@@ -65,8 +65,7 @@ def parse(args: list[str]) -> dict:
 
 def _run(overrides: list[str], results: Path) -> dict:
     """One `rce-bench run` with these overrides: its metrics.json, wall time and return code."""
-    from bench import rundirs
-
+    from bench.runs import rundirs
     cmd = [sys.executable, "-m", "bench.cli", "run", *overrides, f"results_dir={results}",
            "progress=false", "record=false"]
     t0 = time.perf_counter()
@@ -84,7 +83,7 @@ def _throughput(run: dict, env: str, device: str, peak_gflops: float) -> dict:
     architecture) against the peak, and the paper-profile table's estimated time."""
     import torch
 
-    from bench.perf import bench_flops_per_sample
+    from bench.tools.perf import bench_flops_per_sample
 
     m = run["metrics"]
     n, epochs = m["sizes"]["n_train"], run["epochs"]
@@ -105,7 +104,7 @@ def check(opts: dict, stream=None) -> int:
 
     from bench.config import compose
     from bench.hardware import fast_bf16
-    from bench.perf import matmul_peak
+    from bench.tools.perf import matmul_peak
 
     stream = stream or sys.stdout
     say = lambda line: print(line, file=stream, flush=True)  # noqa: E731

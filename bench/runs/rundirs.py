@@ -1,7 +1,7 @@
 """The results layout, and the only module that knows it.
 
     results/
-      cache/<env>/...                                   datasets (bench.data)
+      cache/<env>/...                                   datasets (bench.domains.data)
       runs/<profile>/<env>/<model>/noise=<n>/seed=<s>/  one finished run (SPEC section 5):
         config.yaml  metrics.json  checkpoint.pt  train_log.csv  map_cell.npz  recording.rrd
         latent_map.png
@@ -31,14 +31,14 @@ import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
-from bench.config import noise_label
+from bench.config import REPO_ROOT, noise_label
 from bench.io import (CPUINFO, atomic_write, atomic_write_json, atomic_write_text,
                       cpuinfo_field)
 
 log = logging.getLogger(__name__)
 
 METRICS, CONFIG, CHECKPOINT, TRAIN_LOG = "metrics.json", "config.yaml", "checkpoint.pt", "train_log.csv"
-MAP_CELL = "map_cell.npz"     # a learned run's Figure 3 cell (bench.recording.map_cell), some kB
+MAP_CELL = "map_cell.npz"     # a learned run's Figure 3 cell (bench.runs.recording.map_cell), some kB
 MAP_CELL_KEYS = ("latents", "colors", "encoded", "predicted")
 PARTIAL = ".partial"
 _NOISE, _SEED = re.compile(r"noise=(.+)"), re.compile(r"seed=(\d+)")
@@ -333,7 +333,7 @@ def has_map_cell(run: str | Path) -> bool:
 
 
 def write_map_cell(run: str | Path, cell: dict) -> None:
-    """The run's map_cell.npz: the arrays MAP_CELL_KEYS of bench.recording.map_cell."""
+    """The run's map_cell.npz: the arrays MAP_CELL_KEYS of bench.runs.recording.map_cell."""
     import numpy as np
 
     arrays = {k: np.asarray(cell[k]) for k in MAP_CELL_KEYS}
@@ -418,7 +418,7 @@ def checkpoint_path(run: str | Path) -> Path:
 # every distribution that can change a run's numbers or its files
 VERSIONED = ("torch", "numpy", "mujoco", "dm-control", "dm-env", "hydra-core", "omegaconf",
              "rerun-sdk", "pandas", "scipy", "gymnasium", "matplotlib", "rce-bench")
-LOCK_FILE = Path(__file__).resolve().parent.parent / "requirements.lock"
+LOCK_FILE = REPO_ROOT / "requirements.lock"
 
 
 def lock_hash(path: Path = LOCK_FILE) -> str:

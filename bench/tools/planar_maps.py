@@ -1,11 +1,11 @@
 """Diagnostics of planar latent maps and data, the numbers behind the analysis of folds (docs/findings/planar_folds.md).
 
-    python -m bench.planar_maps RUN_DIR [RUN_DIR ...]   per finished planar run: latent_r2 per
+    python -m bench.tools.planar_maps RUN_DIR [RUN_DIR ...]   per finished planar run: latent_r2 per
         state coordinate, how the map keeps the distance from the arena's centre, the winding
         number of the ring around it, and the first steps of its planning episode
-    python -m bench.planar_maps --data RESULTS_DIR SEED [NOISE]   the training set of a seed:
+    python -m bench.tools.planar_maps --data RESULTS_DIR SEED [NOISE]   the training set of a seed:
         transitions that cross between the four quadrants of the obstacles' cross, rejected
-        moves, and latent_r2 of the eigenmap alone (bench/eigenmap.py)
+        moves, and latent_r2 of the eigenmap alone (bench/learn/eigenmap.py)
 """
 from __future__ import annotations
 
@@ -20,7 +20,7 @@ CENTRE = 20.5          # the arena's centre and the lines of the obstacles' cros
 
 def per_coordinate_r2(z: np.ndarray, s: np.ndarray) -> np.ndarray:
     """R^2 [n_s] of the least-squares affine map z -> each state coordinate."""
-    from bench.evaluate import AffineReadout
+    from bench.metrics.evaluate import AffineReadout
 
     return AffineReadout(z, s).r2(z, s).numpy()
 
@@ -55,10 +55,10 @@ def quadrant(s: np.ndarray) -> np.ndarray:
 
 
 def _run(run: Path) -> None:
-    from bench.evaluate import latent_means
-    from bench.models import MODELS
-    from bench.replay import held_out_set, load_run
-    from bench.runner import plan_episode
+    from bench.metrics.evaluate import latent_means
+    from bench.learn.models import MODELS
+    from bench.runs.replay import held_out_set, load_run
+    from bench.runs.runner import plan_episode
 
     loaded = load_run(run)
     cfg, domain, model, device = loaded.cfg, loaded.domain, loaded.model, loaded.device
@@ -79,12 +79,12 @@ def _run(run: Path) -> None:
 
 
 def _data(results_dir: Path, seed: int, noise: float) -> None:
-    from bench import rundirs
+    from bench.runs import rundirs
     from bench.config import compose
-    from bench.data import load_or_generate
+    from bench.domains.data import load_or_generate
     from bench.domains import domain_of
-    from bench.eigenmap import eigenmap
-    from bench.evaluate import linear_r2
+    from bench.learn.eigenmap import eigenmap
+    from bench.metrics.evaluate import linear_r2
 
     cfg = compose(["env=planar", f"noise={noise}"])
     domain = domain_of(cfg)

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bench import rundirs
+from bench.runs import rundirs
 from bench.io import atomic_write
 
 log = logging.getLogger(__name__)
@@ -56,8 +56,8 @@ def run_map_cell(run_dir: Path) -> dict[str, np.ndarray]:
     cell = rundirs.read_map_cell(run_dir)
     if cell is not None:
         return cell
-    from bench.recording import map_cell
-    from bench.replay import load_run
+    from bench.runs.recording import map_cell
+    from bench.runs.replay import load_run
 
     run = load_run(run_dir)
     cell = map_cell(run.model, run.domain)
@@ -71,7 +71,7 @@ def run_map_cell(run_dir: Path) -> dict[str, np.ndarray]:
 def _draw_cell(ax, folder: rundirs.RunFolder) -> str:
     """One cell: the run's latent map, its encoded probe trajectory and the model's prediction
     of it. Returns the cell's caption."""
-    from bench.recording import PLANNED_RGB, Projection, frame_limits, mpl_rgb
+    from bench.runs.recording import PLANNED_RGB, Projection, frame_limits, mpl_rgb
 
     run_dir = folder.path
     cell = run_map_cell(run_dir)

@@ -1,6 +1,6 @@
 """Kill-and-resume check on a real sweep: kill it at random moments, rerun, compare.
 
-    python -m bench.chaos [--kills 3] [--seed 0] [--keep DIR] [SWEEP OVERRIDES ...]
+    python -m bench.tools.chaos [--kills 3] [--seed 0] [--keep DIR] [SWEEP OVERRIDES ...]
 
 Runs the sweep (default: `experiment=table1 profile=smoke`) once uninterrupted as the reference,
 then again in a fresh results folder killed with SIGKILL (the whole process group, launcher
@@ -20,8 +20,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from bench import rundirs
-
+from bench.runs import rundirs
 TIMING_KEYS = ("train_seconds", "plan_seconds", "data_seconds", "versions", "files")
 
 

@@ -6,7 +6,7 @@ else from the rough figures below); while it runs, a monitor thread prints runs 
 elapsed time and ETA each time a run finishes. The monitor watches the run directories, so it
 works the same for every launcher (joblib processes, submitit_local, SLURM on a shared disk).
 
-A sweep is resumable because runs are: bench.runner.execute skips a run whose metrics.json says
+A sweep is resumable because runs are: bench.runs.runner.execute skips a run whose metrics.json says
 status ok, and builds each run in `<run dir>.partial/`, renamed only when complete.
 """
 from __future__ import annotations
@@ -23,8 +23,7 @@ from pathlib import Path
 from typing import TextIO
 
 from bench.config import CONF_DIR, noise_label
-from bench import rundirs
-
+from bench.runs import rundirs
 # Rough seconds per run, used for a (profile, env, model) until runs of that profile and env have
 # finished here (their measured train + plan + data seconds then replace these). All on this
 # 2-core CPU machine, 2 parallel jobs of 1 torch thread each:
@@ -58,7 +57,7 @@ REFERENCE_SECONDS = {
 @functools.lru_cache(maxsize=None)
 def reference_models() -> tuple[str, ...]:
     """The models the registry tags "reference" (the oracle and random policy: no training)."""
-    from bench.models import MODELS
+    from bench.learn.models import MODELS
 
     return tuple(MODELS.names("reference"))
 PLANAR_T = 40
@@ -73,7 +72,7 @@ RUN_OVERHEAD_SECONDS = 5.5
 @dataclass(frozen=True)
 class RunKey:
     """One run of a grid: where it lives is fixed by these four and the sweep's profile
-    (bench.rundirs.run_path)."""
+    (bench.runs.rundirs.run_path)."""
     env: str
     model: str
     noise: float
@@ -205,7 +204,7 @@ def plan(cfg, overrides: list[str]) -> Plan:
         metrics = rundirs.read_metrics(run.existing(cfg.results_dir, cfg.profile.name))
         if cfg.overwrite or not metrics or metrics.get("status") != "ok":
             continue   # to do (overwrite=true: the runner redoes every run; failed: it retries)
-        out.done.append(run)   # its folder is its profile's (bench.rundirs): no other profile's run
+        out.done.append(run)   # its folder is its profile's (bench.runs.rundirs): no other profile's run
     out.seconds_per_run, out.measured = per_run_seconds(cfg, runs)
     out.parallel, out.launcher = parallel_jobs(cfg, len(out.todo))
     out.device = str(cfg.device)
@@ -426,7 +425,7 @@ def task(cfg) -> float | None:
     process_defaults()
     import warnings
 
-    from bench.runner import execute_all, summary_lines
+    from bench.runs.runner import execute_all, summary_lines
 
     # the run's log lines go to a file of its own (parallel jobs would interleave them); the
     # sweep prints one line per finished run (Progress) and each job its summary line

@@ -1,5 +1,5 @@
 """The one trainer: `fit`, the epoch loop, drives one seed (OneSeed) or several stacked
-(bench.parallel.Stacked); models only give `begin_epoch` and `loss(batch) -> (loss, terms)`."""
+(bench.learn.parallel.Stacked); models only give `begin_epoch` and `loss(batch) -> (loss, terms)`."""
 from __future__ import annotations
 
 import csv
@@ -14,7 +14,7 @@ from typing import Callable
 import torch
 from tqdm.auto import tqdm
 
-from bench.data import Dataset
+from bench.domains.data import Dataset
 from rce.latent import LatentModel
 
 log = logging.getLogger(__name__)
@@ -167,7 +167,7 @@ def train(model: LatentModel, data: Dataset, *, epochs: int, batch_size: int, lr
     `curriculum` blurs the training batches of the first epochs (BlurCurriculum). precision
     bf16: the networks' matmuls and convolutions in bf16 under autocast, everything else fp32
     (rce.latent.LatentModel.forward_net); the model leaves in fp32 for evaluation and planning.
-    The epochs are bench.train.fit's, the loop the parallel-seeds trainer uses too.
+    The epochs are bench.learn.train.fit's, the loop the parallel-seeds trainer uses too.
     """
     learner = OneSeed(model, data, generator, lr=lr, weight_decay=weight_decay, device=device)
     model.train()
@@ -186,7 +186,7 @@ def train(model: LatentModel, data: Dataset, *, epochs: int, batch_size: int, lr
 
 
 class OneSeed:
-    """One model and its Adam: what `fit` drives for a single seed (bench.parallel.Stacked is
+    """One model and its Adam: what `fit` drives for a single seed (bench.learn.parallel.Stacked is
     the same for several). A learner has n_seeds, net (the module autocast applies to),
     begin_epoch, batches, step, state and load."""
 
@@ -296,7 +296,7 @@ def mixed_precision(model: LatentModel, precision: str):
 def make_optimizer(params, *, lr: float, weight_decay: float, device: torch.device) -> torch.optim.Adam:
     """Adam, fused into one kernel for the whole update on CPU and CUDA: the default per-tensor
     loop took a third of a planar step at batch 128 (measured on 1 thread: 3.6 ms -> 1.4 ms).
-    Adam is elementwise, so on parameters stacked over seeds (bench.parallel) it is each seed's
+    Adam is elementwise, so on parameters stacked over seeds (bench.learn.parallel) it is each seed's
     own Adam."""
     return torch.optim.Adam(params, lr=lr, weight_decay=weight_decay,
                             fused=device.type in ("cpu", "cuda"))

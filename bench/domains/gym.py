@@ -1,9 +1,9 @@
 """Gymnasium adapter: every rce-bench domain as a `gymnasium.Env`, so any gymnasium agent can be
 run on the paper's systems.
 
-    import bench.gym  # registers rce_bench/Planar-v0, Pendulum-v0, Cartpole-v0, Arm-v0
+    import bench.domains.gym  # registers rce_bench/Planar-v0, Pendulum-v0, Cartpole-v0, Arm-v0
     env = gymnasium.make("rce_bench/Cartpole-v0", noise=2)
-    # or, without the import: gymnasium.make("bench.gym:rce_bench/Cartpole-v0", noise=2)
+    # or, without the import: gymnasium.make("bench.domains.gym:rce_bench/Cartpole-v0", noise=2)
 
 The env is the benchmark's system exactly: the domain built from conf/env/<name>.yaml's physics
 (the same dynamics, process noise, rendering, start/goal distribution and planning cost as
@@ -19,7 +19,6 @@ and never terminate early; info holds the true state, the goal, and `in_goal`.
 """
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any
 
 import gymnasium
@@ -27,9 +26,10 @@ import numpy as np
 from gymnasium import spaces
 from omegaconf import OmegaConf
 
+from bench.config import CONF_DIR
 from bench.domains import DOMAINS, Domain, build_domain
 
-CONF_ENV_DIR = Path(__file__).resolve().parent.parent / "conf" / "env"
+CONF_ENV_DIR = CONF_DIR / "env"
 
 ENV_IDS = {name: f"rce_bench/{name.capitalize()}-v0" for name in DOMAINS.names()}
 
@@ -137,7 +137,7 @@ def register_envs() -> None:
     """Register every domain with gymnasium as rce_bench/<Name>-v0 (idempotent)."""
     for name, env_id in ENV_IDS.items():
         if env_id not in gymnasium.registry:
-            gymnasium.register(id=env_id, entry_point="bench.gym:DomainEnv", kwargs={"domain": name})
+            gymnasium.register(id=env_id, entry_point="bench.domains.gym:DomainEnv", kwargs={"domain": name})
 
 
 register_envs()

@@ -32,10 +32,10 @@ MODELS = ("oracle", "random")
 
 def trajectories(cfg, seeds: int) -> dict:
     """{(model, noise): (states [T+1, S, ds], goals [S, ds])} over seeds 0..seeds-1: each seed's
-    episode as its run plans it (bench.runner.plan_episode)."""
+    episode as its run plans it (bench.runs.runner.plan_episode)."""
     from bench.domains import domain_of
-    from bench.models import MODELS as REGISTRY
-    from bench.runner import plan_episode, with_seed
+    from bench.learn.models import MODELS as REGISTRY
+    from bench.runs.runner import plan_episode, with_seed
 
     noise_levels = [float(x) for x in str(cfg.experiment.noise).split(",")]
     out = {}
@@ -73,7 +73,7 @@ def thresholds(seeds: int) -> tuple[int, int]:
 
 def calibrate(cfg, seeds: int = 20) -> dict:
     from bench.domains import domain_of
-    from bench.rundirs import git_commit
+    from bench.runs.rundirs import git_commit
 
     domain = domain_of(cfg, 0.0)
     runs = trajectories(cfg, seeds)

@@ -13,7 +13,7 @@ import torch
 
 from baselines.e2c import E2C
 from bench.domains.base import Domain
-from bench.policies import LatentMPCPolicy, OracleMPCPolicy, Policy, RandomPolicy
+from bench.planning.policies import LatentMPCPolicy, OracleMPCPolicy, Policy, RandomPolicy
 from bench.registry import Registry
 from rce.latent import LatentModel
 from rce.model import RCE

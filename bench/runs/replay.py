@@ -3,8 +3,8 @@
     rce-bench record <run dir>   regenerate a run's recording and PNG from its checkpoint
     rce-bench view <run dir>     open the recording in the rerun viewer (or say how to)
 
-The run's config comes back through bench.rundirs.load_config (the one way to read a run
-back), its weights through bench.rundirs.load_checkpoint.
+The run's config comes back through bench.runs.rundirs.load_config (the one way to read a run
+back), its weights through bench.runs.rundirs.load_checkpoint.
 """
 from __future__ import annotations
 
@@ -19,12 +19,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from bench import rundirs
+from bench.runs import rundirs
 from bench.config import UsageError, compose, derived_sizes
 from bench.domains import domain_of
 from bench.domains.base import Domain
-from bench.models import MODELS, build_model
-from bench.recording import (LATENT_MAP_FILE, RECORDING_FILE, ArtifactsFailed, record_run,
+from bench.learn.models import MODELS, build_model
+from bench.runs.recording import (LATENT_MAP_FILE, RECORDING_FILE, ArtifactsFailed, record_run,
                              rerun_command, rerun_env)
 
 log = logging.getLogger(__name__)
@@ -43,7 +43,7 @@ class LoadedRun:
 
     @property
     def results_root(self) -> Path:
-        """The results folder the run lives in (found from its path: bench.rundirs)."""
+        """The results folder the run lives in (found from its path: bench.runs.rundirs)."""
         return rundirs.results_root(self.path)
 
 
@@ -119,8 +119,8 @@ def planning_generator(run: LoadedRun) -> torch.Generator:
 
 def replan(run: LoadedRun, generator: torch.Generator):
     """The run's planning episode again, exactly as the runner made it: (EpisodeResult, trace)."""
-    from bench.episodes import plan_episode
-    from bench.evaluate import planning_inputs
+    from bench.planning.episodes import plan_episode
+    from bench.metrics.evaluate import planning_inputs
 
     inputs = planning_inputs(run.cfg, run.model, lambda: held_out_set(run), run.device)
     return plan_episode(run.cfg, run.domain, MODELS.get(run.cfg.model.name), run.model,
@@ -129,7 +129,7 @@ def replan(run: LoadedRun, generator: torch.Generator):
 
 def split_set(run: LoadedRun, split: str):
     """The run's train or test split, from its results folder's cache (made again if missing)."""
-    from bench.data import load_or_generate
+    from bench.domains.data import load_or_generate
 
     sizes = derived_sizes(run.cfg)
     n = sizes.n_train if split == "train" else sizes.n_test
@@ -138,7 +138,7 @@ def split_set(run: LoadedRun, split: str):
 
 
 def held_out_set(run: LoadedRun):
-    """The run's held-out split (bench.evaluate's metrics are measured on it)."""
+    """The run's held-out split (bench.metrics.evaluate's metrics are measured on it)."""
     return split_set(run, "test")
 
 

@@ -6,7 +6,7 @@ folder or a folder of records: `rce-bench archive`), reading them only:
   planned 20 episodes, else their one episode) and planning loss against the noise per model with
   95% intervals (the success rate's binomial interval, the planning loss's bootstrap interval of
   the mean) and the paper's success overlaid; its learning curves (train_log.csv, mean over the
-  seeds per noise level); its Figure 3 (bench.figures.figure3 into the report folder);
+  seeds per noise level); its Figure 3 (bench.report.figures.figure3 into the report folder);
 - one verdict line per claim of the paper, from the Welch p-values of the table: RCE's planning
   loss below E2C's at every noise level > 0, and RCE's success above E2C's there;
 - provenance: the commits, lock hashes and CPUs that made the runs, how many finished or failed.
@@ -19,7 +19,9 @@ from pathlib import Path
 
 import numpy as np
 
-from bench import rundirs, tables
+from bench.runs import rundirs
+
+from bench.report import tables
 from bench.io import atomic_write, atomic_write_text
 
 TABLES = {"planar": "table1", "pendulum": "table2", "cartpole": "table3", "arm": "table4"}
@@ -163,7 +165,7 @@ def provenance(results_dir: Path, profile: str) -> list[str]:
 
 
 def report(results_dir: str | Path, profile: str | None = None, out: str | Path | None = None) -> Path:
-    from bench.figures import figure3
+    from bench.report.figures import figure3
 
     results_dir = Path(results_dir)
     if not results_dir.is_dir():

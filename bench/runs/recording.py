@@ -5,7 +5,7 @@ by the true state, with the planning episode's executed and planned latent traje
 Both files are written offline (a rerun RecordingStream saved to disk, a matplotlib Figure on an
 Agg canvas): nothing here spawns a viewer, starts a server or opens a window.
 
-`rce-bench record` and `view` (bench.replay) rebuild a finished run and call this module.
+`rce-bench record` and `view` (bench.runs.replay) rebuild a finished run and call this module.
 """
 from __future__ import annotations
 
@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from bench import rundirs
+from bench.runs import rundirs
 from bench.domains.base import Domain
 from bench.io import atomic_write
 
@@ -481,7 +481,7 @@ def record_run(out_dir: Path, *, cfg, domain: Domain, model, test_set, episode, 
     return written
 
 
-# --- Figure 3's cell of a run (bench.figures draws it; a run keeps it as map_cell.npz) ----------
+# --- Figure 3's cell of a run (bench.report.figures draws it; a run keeps it as map_cell.npz) ----------
 
 PROBE_SEED, PROBE_STEPS, PROBE_HOLD = 3, 24, 4
 

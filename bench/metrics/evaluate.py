@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import torch
 
-from bench.data import Dataset
+from bench.domains.data import Dataset
 from rce.gaussian import bce_with_logits_sum
 from rce.latent import LatentModel
 
@@ -20,7 +20,7 @@ def latent_means(model: LatentModel, data: Dataset, device: torch.device, which:
 
 
 def planning_inputs(cfg, model: LatentModel | None, data, device: torch.device) -> dict:
-    """What the planner needs of a split beside the model (bench.episodes.plan_episode's
+    """What the planner needs of a split beside the model (bench.planning.episodes.plan_episode's
     keywords): plan.latent_cost=whitened, the covariance [n_z, n_z] of the split's latent means.
     `data`: the Dataset, or a callable giving it (loaded only when it is needed)."""
     if model is None or cfg.plan.latent_cost != "whitened":
@@ -36,7 +36,7 @@ def prediction_losses(model: LatentModel, data: Dataset, device: torch.device,
 
     Both are summed over pixels and averaged over the split's samples (SPEC section 1); the
     encoder's mean is decoded, so the numbers do not depend on a sampling seed. `sample`: z drawn
-    from q(z|x_t) with this generator instead (a diagnostic, bench.diagnose --losses: the
+    from q(z|x_t) with this generator instead (a diagnostic, bench.tools.diagnose --losses: the
     paper does not say which it decodes).
     """
     recon = pred = 0.0
@@ -84,6 +84,6 @@ def linear_r2(z: torch.Tensor, s: torch.Tensor) -> float:
 
     1 - SS_res / SS_tot per coordinate: how much of the true state a linear read-out of the
     latent means explains (1: the embedding keeps the state up to an affine map). AffineReadout
-    per coordinate (bench.diagnose and bench.planar_maps print those).
+    per coordinate (bench.tools.diagnose and bench.tools.planar_maps print those).
     """
     return float(AffineReadout(z, s).r2(z, s).mean())

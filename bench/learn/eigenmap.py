@@ -29,7 +29,7 @@ import torch
 from tqdm.auto import tqdm
 
 from bench.config import EIGENMAP_GRAPHS
-from bench.data import Dataset, as_float_images
+from bench.domains.data import Dataset, as_float_images
 from rce.latent import LatentModel
 
 log = logging.getLogger(__name__)

@@ -1,15 +1,15 @@
 """Diagnostics that separate a learned model's errors from the planner's, for any domain.
 
-    python -m bench.diagnose RUN_DIR [RUN_DIR ...] [--steps K] [--starts N]
-    python -m bench.diagnose --losses RUN_DIR ...   recon and pred from the mean and sampled z
-    python -m bench.diagnose RUN_DIR --replan env.mpc_horizon=30 plan.latent_q=10 ...
+    python -m bench.tools.diagnose RUN_DIR [RUN_DIR ...] [--steps K] [--starts N]
+    python -m bench.tools.diagnose --losses RUN_DIR ...   recon and pred from the mean and sampled z
+    python -m bench.tools.diagnose RUN_DIR --replan env.mpc_horizon=30 plan.latent_q=10 ...
         the run's episode re-planned with other planner settings, the model unchanged
-    python -m bench.diagnose RUN_DIR ... --replan plan.episodes=20
+    python -m bench.tools.diagnose RUN_DIR ... --replan plan.episodes=20
         each run's model planning 20 episodes instead of one; several runs end with one line per
         (env, model, variant, noise, profile, precision): episodes that succeed, pooled over
         the runs, and the seeds' mean success and planning loss
-    python -m bench.diagnose RUN_DIR --eigenmap overlap knn:10 knn:20
-        the eigenmap start's targets (env.eigenmap_graph, bench/eigenmap.py) of the run's
+    python -m bench.tools.diagnose RUN_DIR --eigenmap overlap knn:10 knn:20
+        the eigenmap start's targets (env.eigenmap_graph, bench/learn/eigenmap.py) of the run's
         training set, per graph: R^2 of their affine read-out of each regression feature, the
         latent map's own measure, before a training run is spent on them
 
@@ -120,7 +120,7 @@ def open_loop(domain, model, starts: np.ndarray, z0: np.ndarray, steps: int,
     `steps` true noise-free steps under random actions. Returns the true states [K+1, N, ds],
     the encodings of their observations [K+1, N, n_z] and the model's latent rollout from z0
     [K+1, N, n_z]."""
-    from bench.recording import encode_observations, true_trajectory_obs
+    from bench.runs.recording import encode_observations, true_trajectory_obs
 
     actions = np.stack([domain.sample_actions(rng, len(starts)) for _ in range(steps)])
     states = [starts]
@@ -133,9 +133,9 @@ def open_loop(domain, model, starts: np.ndarray, z0: np.ndarray, steps: int,
 
 
 def diagnose(run_dir: Path, steps: int = 10, n_starts: int = 200, out=sys.stdout) -> dict:
-    from bench.evaluate import AffineReadout, latent_means
-    from bench.recording import encode_states
-    from bench.replay import load_run, planning_generator, replan, held_out_set
+    from bench.metrics.evaluate import AffineReadout, latent_means
+    from bench.runs.recording import encode_states
+    from bench.runs.replay import load_run, planning_generator, replan, held_out_set
 
     run = load_run(run_dir)
     if run.model is None:
@@ -210,9 +210,9 @@ def latent_costs(run, episode) -> dict:
     below the model's episode's (None: never). A look-ahead shorter than that cannot prefer
     the oracle's way even in a perfect model: the latent cost itself is short-sighted there."""
     from bench.config import derived_sizes
-    from bench.episodes import plan_episode
-    from bench.models import MODELS
-    from bench.recording import encode_observations, encode_states, true_trajectory_obs
+    from bench.planning.episodes import plan_episode
+    from bench.learn.models import MODELS
+    from bench.runs.recording import encode_observations, encode_states, true_trajectory_obs
 
     cfg, domain, model = run.cfg, run.domain, run.model
     H = derived_sizes(cfg).mpc_horizon
@@ -253,8 +253,8 @@ def replan_with(run_dir: Path, overrides: list[str], out=sys.stdout) -> dict:
     scored on the true system: does the planner, not the model, hold a run back?"""
     from omegaconf import OmegaConf
 
-    from bench import rundirs
-    from bench.replay import load_run, planning_generator, replan
+    from bench.runs import rundirs
+    from bench.runs.replay import load_run, planning_generator, replan
 
     run = load_run(run_dir)
     for item in overrides:
@@ -292,8 +292,7 @@ def replan_summary(results: list[dict]) -> list[str]:
     and, where groups share a label, by the settings in which the groups differ."""
     import json
 
-    from bench import rundirs
-
+    from bench.runs import rundirs
     groups: dict[str, list[dict]] = {}
     for r in results:
         groups.setdefault(json.dumps(r["identity"], sort_keys=True, default=str), []).append(r)
@@ -319,9 +318,9 @@ def eigenmap_r2(run_dir: Path, graphs: list[str], out=sys.stdout) -> dict:
     """Per graph spec ("overlap" or "knn:K"): the R^2 per regression feature of the affine
     read-out of the eigenmap of the run's training set (x_t and x_{t+1} with their states)."""
     from bench.config import EIGENMAP_GRAPHS
-    from bench.eigenmap import eigenmap
-    from bench.evaluate import AffineReadout
-    from bench.replay import load_run, split_set
+    from bench.learn.eigenmap import eigenmap
+    from bench.metrics.evaluate import AffineReadout
+    from bench.runs.replay import load_run, split_set
 
     run = load_run(run_dir)
     train = split_set(run, "train")
@@ -345,8 +344,8 @@ def losses(run_dir: Path, draws: int = 3, out=sys.stdout) -> dict:
     """Held-out recon and pred decoded from the encoder's mean (the run's metrics) and from
     `draws` samples of q(z|x_t) each (mean over the draws): does a model's loss depend on which
     the paper decoded? The samples' generator is seeded by the run's seed."""
-    from bench.evaluate import prediction_losses
-    from bench.replay import held_out_set, load_run
+    from bench.metrics.evaluate import prediction_losses
+    from bench.runs.replay import held_out_set, load_run
 
     run = load_run(run_dir)
     if run.model is None:

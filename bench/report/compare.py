@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from bench.tables import MODEL_LABELS, collect
+from bench.report.tables import MODEL_LABELS, collect
 
 METRICS = ("recon_loss", "pred_loss", "plan_loss", "success", "latent_r2")
 LABELS = {"recon_loss": "recon", "pred_loss": "pred", "plan_loss": "planning loss",

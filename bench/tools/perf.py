@@ -8,13 +8,13 @@ Writes results/bench/<host>-<date>.json and prints a short table. Parts:
 - peak: the dense matmul peak (2048 x 2048, same threads) of each precision (fp32, and bf16 where
   the device has fast bf16), so that training is quoted as a fraction of what the machine can do
   in the precision it trains in, not an absolute time;
-- train: samples/s of one optimizer step (forward + backward + fused Adam: bench.train.train_step,
+- train: samples/s of one optimizer step (forward + backward + fused Adam: bench.learn.train.train_step,
   the trainer's own step) of RCE and E2C at the paper's architecture (`train=paper`) and, for the
   domains whose quick profile is smaller (cart-pole, arm), at the quick one (`train=quick`), at `batch` and at the paper
-  profile's batch size, in each precision (bf16: the trainer's autocast, bench.train.
+  profile's batch size, in each precision (bf16: the trainer's autocast, bench.learn.train.
   mixed_precision); FLOPs per sample counted by torch's FlopCounterMode from the matmul and
   conv shapes of one forward + backward (the optimizer's elementwise work is not counted);
-- parallel: 5 seeds in one process (bench.parallel.SeedStack, the vmapped step train.parallel_seeds
+- parallel: 5 seeds in one process (bench.learn.parallel.SeedStack, the vmapped step train.parallel_seeds
   runs) against the same 5 seeds one after another, at the paper profile's batch size;
 - plan: the receding-horizon iLQR of one episode (T, mpc_horizon and ilqr_iters of the quick and
   paper profiles) and of 20 episodes batched, with the RCE model at the paper's architecture
@@ -49,8 +49,7 @@ import time
 from datetime import date
 from pathlib import Path
 
-from bench import rundirs
-
+from bench.runs import rundirs
 PARTS = ("peak", "train", "parallel", "plan", "data", "e2e", "compile")
 DEFAULT_PARTS = PARTS[:-1]
 ENVS = ("planar", "pendulum", "cartpole", "arm")
@@ -138,7 +137,7 @@ def matmul_peak(device, seconds: float, n: int = 2048, precision: str = "fp32") 
 def _random_data(domain, n: int, device):
     import torch
 
-    from bench.data import Dataset
+    from bench.domains.data import Dataset
 
     g = torch.Generator().manual_seed(0)
     x = torch.randint(0, 256, (n, *domain.obs_shape), generator=g, dtype=torch.uint8)
@@ -152,7 +151,7 @@ def _domain_and_model(env: str, model: str, device, profile: str = "paper"):
     import torch
 
     from bench.domains import domain_of
-    from bench.models import build_model
+    from bench.learn.models import build_model
 
     cfg = _cfg([f"model={model}", f"env={env}", f"profile={profile}"])
     domain = domain_of(cfg, 0.0)
@@ -166,7 +165,7 @@ def _training_step_setup(env: str, model_name: str, batch: int, device, n_batche
     optimizer, and n_batches fixed batches of random frames: what one timed training step needs."""
     import torch
 
-    from bench.train import make_optimizer
+    from bench.learn.train import make_optimizer
 
     cfg, domain, model = _domain_and_model(env, model_name, device, profile)
     data = _random_data(domain, max(4 * batch, 256), device)
@@ -200,7 +199,7 @@ def bench_flops_per_sample(env: str, model_name: str, batch: int, device, profil
 
 def bench_train(env: str, model_name: str, batch: int, device, seconds: float,
                 precision: str = "fp32", profile: str = "paper") -> dict:
-    from bench.train import mixed_precision, train_step
+    from bench.learn.train import mixed_precision, train_step
 
     model, opt, batches = _training_step_setup(env, model_name, batch, device, profile=profile)
     flops = _flops_per_sample(model, batches[0])
@@ -224,7 +223,7 @@ def bench_compile(env: str, model_name: str, batch: int, device, seconds: float,
 
     import torch
 
-    from bench.train import mixed_precision, train_step
+    from bench.learn.train import mixed_precision, train_step
 
     # dynamo caches compiled code per code object (every nn.Sequential shares one) and stops
     # compiling after a few entries; a fresh cache per measurement keeps each one compiled
@@ -264,9 +263,9 @@ def bench_compile(env: str, model_name: str, batch: int, device, seconds: float,
 def bench_parallel(env: str, model_name: str, n_seeds: int, batch: int, device, seconds: float) -> dict:
     import torch
 
-    from bench.models import build_model
-    from bench.parallel import SeedStack
-    from bench.train import make_optimizer, train_step
+    from bench.learn.models import build_model
+    from bench.learn.parallel import SeedStack
+    from bench.learn.train import make_optimizer, train_step
 
     cfg, domain, _ = _domain_and_model(env, model_name, device)
     models = []
@@ -295,8 +294,8 @@ def bench_plan(env: str, model_name: str, profile: str, episodes: int, device) -
     import torch
 
     from bench.config import derived_sizes
-    from bench.models import MODELS
-    from bench.episodes import plan_episode
+    from bench.learn.models import MODELS
+    from bench.planning.episodes import plan_episode
 
     cfg, domain, model = _domain_and_model(env, model_name, device, profile)
     cfg.plan.episodes = episodes
@@ -312,7 +311,7 @@ def bench_plan(env: str, model_name: str, profile: str, episodes: int, device) -
 
 
 def bench_data(env: str, n: int) -> dict:
-    from bench.data import generate
+    from bench.domains.data import generate
     from bench.domains import domain_of
 
     cfg = _cfg([f"env={env}"])
