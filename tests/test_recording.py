@@ -20,9 +20,9 @@ from bench.runs import rundirs
 from bench.report.figures import CELL_INCHES, DPI, FIGURE3_MODELS, figure3
 from bench.learn.models import build_model
 from bench.planning.policies import LatentMPCPolicy, OracleMPCPolicy
-from bench.runs.recording import (IMAGE_STRIP, LATENT_MAP_FILE, PNG_DPI, PNG_INCHES, PROBE_STEPS,
-                             RECORDING_FILE, Projection, map_cell, map_colors, map_states,
-                             record_run, rerun_command, rerun_env)
+from bench.metrics.latent_maps import PROBE_STEPS, Projection, map_cell, map_colors, map_states
+from bench.runs.recording import (IMAGE_STRIP, LATENT_MAP_FILE, PNG_DPI, PNG_INCHES, RECORDING_FILE,
+                                  record_run, rerun_command, rerun_env)
 from bench.runs.replay import cmd_record, cmd_view, load_run
 
 SMOKE = ["model=rce", "env=planar", "profile=smoke"]
@@ -240,12 +240,15 @@ def test_figure3_rebuilds_from_an_archive_of_records_without_checkpoints(finishe
     (kept / rundirs.MAP_CELL).unlink()
     assert figure3(records, "planar", out=tmp_path / "bare.png").read_bytes() != original
 
-    # a run folder that has lost its cell makes it again from the checkpoint, the same cell
+    # a run folder that has lost its cell is drawn from the checkpoint, the same figure, and the
+    # figure writes nothing into the run; `rce-bench record` keeps the cell in the run again
     copy = tmp_path / "copy"
     shutil.copytree(root / "runs", copy / "runs")
     run = rundirs.run_path(copy, "smoke", "planar", "rce", 0, 0)
     (run / rundirs.MAP_CELL).unlink()
     assert figure3(copy, "planar", out=tmp_path / "remade.png").read_bytes() == original
+    assert not (run / rundirs.MAP_CELL).exists()
+    assert cmd_record([str(run)]) == 0
     remade, kept_cell = rundirs.read_map_cell(run), rundirs.read_map_cell(finished_run)
     for key in rundirs.MAP_CELL_KEYS:
         np.testing.assert_allclose(remade[key], kept_cell[key], rtol=1e-6, atol=1e-9)

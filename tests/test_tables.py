@@ -12,8 +12,11 @@ from omegaconf import OmegaConf
 from scipy.special import stdtr
 from scipy.stats import binomtest, bootstrap
 
-from bench.report.tables import (LEGACY_RULES, METRICS, TIDY_METRICS, MixedRulesError, TableSpec, build,
-                          collect)
+from bench.metrics import catalog
+from bench.report.tables import (LEGACY_RULES, MixedRulesError, TableSpec, build, collect,
+                                 tidy_metrics)
+
+METRICS = catalog.names("paper", several=False)   # the paper's columns: recon, pred, plan, success
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER_CSV = ROOT.parent / "shared" / "paper_tables.csv"
@@ -149,7 +152,7 @@ def test_files_written_and_the_tidy_frame(results):
     # tidy: one row per (model, env, noise, seed, metric) of every finished run, no *.partial
     tidy = collect(results)
     runs = len(OK) + len(FAILED) + 4
-    assert len(tidy) == runs * len(TIDY_METRICS)
+    assert len(tidy) == runs * len(tidy_metrics())
     assert not tidy.duplicated(["env", "model", "noise", "seed", "profile", "metric"]).any()
     assert 5 not in set(tidy["seed"])
     saved = list(csv.DictReader((results / "runs.csv").open()))
@@ -439,3 +442,27 @@ def test_a_truncated_record_is_reported_once_by_the_table_command(tmp_path, caps
     assert main(["table", "table1", f"results_dir={tmp_path}"]) == 0
     err = capsys.readouterr().err
     assert err.count(f"skipping {bad}: unreadable metrics.json") == 1
+
+
+def test_a_metric_declared_in_the_catalog_reaches_runs_csv_and_its_table(tmp_path, monkeypatch):
+    # one declaration: a throwaway goal metric, a share per run shown in %, mean over the seeds
+    wobble = catalog.Metric("wobble", "Wobble", kind="fraction", table="goal")
+    monkeypatch.setattr(catalog, "CATALOG", catalog.CATALOG + [wobble])
+    for seed, w in enumerate((0.25, 0.75)):
+        write_run(tmp_path, "rce", 0, seed, (1.0, 1.0, 1.0, 1.0), wobble=w)
+    built = build(SPEC, tmp_path)
+    goal = built.markdown.split("goal metrics")[-1]
+    head = next(line for line in goal.splitlines() if line.startswith("| Σ"))
+    assert head.endswith("| Final goal error | Wobble |")
+    row = next(line for line in goal.splitlines() if line.startswith("| 0 | RCE"))
+    assert row.endswith(f"| 50.0 ± {std([25.0, 75.0]):.1f} |")
+    tidy = collect(tmp_path)
+    assert sorted(tidy.loc[tidy["metric"] == "wobble", "value"]) == [0.25, 0.75]
+    assert "wobble" in catalog.names(recorded=True)   # a run's metrics.json starts it as null
+
+
+def test_a_bad_declaration_is_refused_naming_what_is_valid():
+    with pytest.raises(ValueError, match="kind 'speed'; valid: loss, rate, fraction, value"):
+        catalog.Metric("x", "X", kind="speed")
+    with pytest.raises(ValueError, match="table 'third'; valid: paper, goal or None"):
+        catalog.Metric("x", "X", table="third")

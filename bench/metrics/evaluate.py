@@ -4,6 +4,7 @@ from __future__ import annotations
 import torch
 
 from bench.domains.data import Dataset
+from bench.metrics.latent_maps import encoder_means
 from rce.gaussian import bce_with_logits_sum
 from rce.latent import LatentModel
 
@@ -12,11 +13,8 @@ from rce.latent import LatentModel
 def latent_means(model: LatentModel, data: Dataset, device: torch.device, which: str = "x",
                  batch_size: int = 512) -> torch.Tensor:
     """Encoder means of every observation of the split: [N, n_z] on the CPU."""
-    out = []
-    for lo in range(0, len(data), batch_size):
-        idx = torch.arange(lo, min(len(data), lo + batch_size))
-        out.append(model.encode(data.batch(idx, device)[which])[0].cpu())
-    return torch.cat(out)
+    return encoder_means(model, (data.batch(torch.arange(lo, min(len(data), lo + batch_size)),
+                                            device)[which] for lo in range(0, len(data), batch_size)))
 
 
 def planning_inputs(cfg, model: LatentModel | None, data, device: torch.device) -> dict:

@@ -13,24 +13,28 @@ from pathlib import Path
 
 import pandas as pd
 
+from bench.metrics import catalog
 from bench.report.tables import MODEL_LABELS, collect
 
-METRICS = ("recon_loss", "pred_loss", "plan_loss", "success", "latent_r2")
-LABELS = {"recon_loss": "recon", "pred_loss": "pred", "plan_loss": "planning loss",
-          "success": "success %", "latent_r2": "latent_r2"}
+
+
+def compared() -> tuple[str, ...]:
+    """The metrics compared: those the catalog gives a short label (bench.metrics.catalog)."""
+    return catalog.names(compared=True)
 
 
 def cells(results_dir: str | Path, env: str | None) -> pd.DataFrame:
     """Finished runs' values: one row per (env, model, noise, profile, seed), one column per metric,
     plus the precision the runs were made in."""
     frame = collect(results_dir)
-    frame = frame[(frame["status"] == "ok") & frame["metric"].isin(METRICS)]
+    frame = frame[(frame["status"] == "ok") & frame["metric"].isin(compared())]
     if env:
         frame = frame[frame["env"] == env]
     wide = frame.pivot_table(index=["env", "model", "noise", "profile", "seed", "precision"],
                              columns="metric", values="value", aggfunc="first").reset_index()
-    if "success" in wide:
-        wide["success"] = 100 * wide["success"]
+    for metric in compared():
+        if metric in wide and catalog.get(metric).percent:
+            wide[metric] = 100 * wide[metric]
     return wide
 
 
@@ -46,7 +50,7 @@ def compare(dir_a: str | Path, dir_b: str | Path, env: str | None = None) -> str
         raise ValueError(f"{dir_a} and {dir_b} hold no finished runs of the same env, model and "
                          f"noise" + (f" (env {env})" if env else ""))
     prec = lambda f: "/".join(sorted(set(f["precision"]))) or "?"   # noqa: E731
-    head = ["env", "noise", "model", "seeds A / B"] + [LABELS[m] for m in METRICS]
+    head = ["env", "noise", "model", "seeds A / B"] + [catalog.get(m).short for m in compared()]
     lines = [f"A: {dir_a} ({prec(a)}); B: {dir_b} ({prec(b)}). Cells: A mean ± std -> B mean; "
              f"'*' where B's mean is more than one A std from A's mean.", "",
              "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
@@ -57,7 +61,7 @@ def compare(dir_a: str | Path, dir_b: str | Path, env: str | None = None) -> str
         out = [f"{key[0]} [{key[3]}]" if several else key[0], f"{key[2]:g}",
                MODEL_LABELS.get(key[1], key[1]),
                f"{len(rows_a)} / {len(rows_b)}"]
-        for metric in METRICS:
+        for metric in compared():
             va = rows_a[metric].dropna() if metric in rows_a else pd.Series(dtype=float)
             vb = rows_b[metric].dropna() if metric in rows_b else pd.Series(dtype=float)
             if va.empty or vb.empty:

@@ -51,27 +51,25 @@ def cell_run(folders: list[rundirs.RunFolder], model: str,
 
 
 def run_map_cell(run_dir: Path) -> dict[str, np.ndarray]:
-    """The run's map cell: its map_cell.npz, else re-encoded from its checkpoint and written to
-    map_cell.npz (a folder that cannot take it still gets its cell drawn)."""
+    """The run's map cell: its map_cell.npz, else re-encoded from its checkpoint in memory. The
+    report never writes into a run: `rce-bench record RUN_DIR` keeps the cell in the run again."""
     cell = rundirs.read_map_cell(run_dir)
     if cell is not None:
         return cell
-    from bench.runs.recording import map_cell
+    from bench.metrics.latent_maps import map_cell
     from bench.runs.replay import load_run
 
     run = load_run(run_dir)
-    cell = map_cell(run.model, run.domain)
-    try:
-        rundirs.write_map_cell(run_dir, cell)
-    except OSError as err:
-        log.warning("figure3: map cell of %s not kept (%s)", run_dir, err)
-    return cell
+    log.info("figure3: %s has no %s; encoded it from the checkpoint (`rce-bench record %s` keeps "
+             "it)", run_dir, rundirs.MAP_CELL, run_dir)
+    return map_cell(run.model, run.domain)
 
 
 def _draw_cell(ax, folder: rundirs.RunFolder) -> str:
     """One cell: the run's latent map, its encoded probe trajectory and the model's prediction
     of it. Returns the cell's caption."""
-    from bench.runs.recording import PLANNED_RGB, Projection, frame_limits, mpl_rgb
+    from bench.metrics.latent_maps import Projection
+    from bench.runs.recording import PLANNED_RGB, frame_limits, mpl_rgb
 
     run_dir = folder.path
     cell = run_map_cell(run_dir)

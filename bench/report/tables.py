@@ -7,7 +7,7 @@ rows noise x model as in the paper, cells mean ± std over the seeds that finish
 the number of finished seeds, the paper's value beside each cell, the oracle and random reference
 rows, a Welch t-test p-value for RCE vs E2C per noise level and metric, and 95% intervals: a
 bootstrap interval of each mean and a binomial interval of each rate. A second table holds the
-goal metrics (SPEC section 4) that set our numbers beside PCC's and PC3's. All runs of a table
+goal metrics (docs/design.md, Metrics) that set our numbers beside PCC's and PC3's. All runs of a table
 must have been made under one rule set (metrics.json "rules"), else MixedRulesError.
 """
 from __future__ import annotations
@@ -21,36 +21,17 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from bench.metrics import catalog
 from bench.runs import rundirs
 from bench.config import noise_label
 from bench.io import atomic_write_text
 
 log = logging.getLogger(__name__)
 
-METRICS = ("recon_loss", "pred_loss", "plan_loss", "success")   # the paper's table
-# where runs planned several episodes (plan.episodes > 1), the paper's table shows the first
-# episode's rate (one per seed, as the paper's cells) with the paper's value, and beside it the
-# rate over all the episodes, the better estimate
-SEVERAL_METRICS = ("recon_loss", "pred_loss", "plan_loss", "success_first", "success")
-GOAL_METRICS = ("time_in_goal", "success_strict", "success_clean", "plan_loss_clean", "reached",
-                "final_goal_error")                               # the second table
-SUMMARY_METRICS = METRICS + ("success_first",) + GOAL_METRICS
-RATES = ("success", "success_first", "success_strict", "success_clean", "reached")  # fractions
-PERCENT = RATES + ("time_in_goal",)                               # shown x 100
-TIDY_METRICS = SUMMARY_METRICS + ("latent_r2", "train_seconds", "plan_seconds", "data_seconds",
-                                  "episodes")
+BOOKKEEPING = ("train_seconds", "plan_seconds", "data_seconds", "episodes")   # runs.csv only
 RECORD_KEYS = ("env", "model", "noise", "seed")   # what a metrics.json must hold to be tabled
 TIDY_COLUMNS = ["env", "model", "noise", "seed", "profile", "precision", "status", "rules", "run",
                 "metric", "value"]
-TITLES = {"recon_loss": "Reconstruction loss", "pred_loss": "Prediction loss",
-          "plan_loss": "Planning loss", "success": "Success rate",
-          "success_first": "Success, 1st episode",
-          "time_in_goal": "% time in goal", "success_strict": "Success, fixed r_0",
-          "success_clean": "Success, noise-free", "plan_loss_clean": "Planning loss, noise-free",
-          "reached": "Reached", "final_goal_error": "Final goal error"}
-PAPER_KEYS = {"recon_loss": "recon", "pred_loss": "pred", "plan_loss": "plan", "success": "success",
-              "success_first": "success"}
-SEVERAL_TITLES = {"success": "Success, all episodes"}   # the title beside the first episode's
 MODEL_LABELS = {"rce": "RCE", "e2c": "E2C", "oracle": "oracle", "random": "random"}
 DASH = "—"
 LEGACY_RULES = "legacy (before 2026-12-16)"   # runs that record no "rules"
@@ -91,6 +72,20 @@ ONE_EPISODE = ("success_first",)   # rates of one episode per run, whatever plan
 _DERIVED = {"episodes": episode_count, "success_first": first_episode_success}
 
 
+def tidy_metrics() -> tuple[str, ...]:
+    """What runs.csv holds per run: every declared metric (bench.metrics.catalog), then the
+    bookkeeping."""
+    return catalog.names() + BOOKKEEPING
+
+
+def _percent(metric: str) -> bool:
+    return metric in catalog.names() and catalog.get(metric).percent
+
+
+def _rate(metric: str) -> bool:
+    return metric in catalog.names(kind="rate")
+
+
 def collect(results_dir: str | Path) -> pd.DataFrame:
     """Every finished run under results_dir as a tidy frame (TIDY_COLUMNS; value NaN where the
     run has no such metric, e.g. recon_loss of oracle, or any metric of a failed run)."""
@@ -105,7 +100,7 @@ def collect(results_dir: str | Path) -> pd.DataFrame:
         if missing:
             _warn_once(run, f"skipping {run}: its metrics.json lacks {', '.join(missing)}")
             continue
-        for metric in TIDY_METRICS:
+        for metric in tidy_metrics():
             value = _DERIVED[metric](m) if metric in _DERIVED else m.get(metric)
             rows.append({"env": m["env"], "model": m["model"], "noise": float(m["noise"]),
                          "seed": int(m["seed"]), "profile": m.get("profile"),
@@ -174,7 +169,7 @@ class TableSpec:
         """(mean, std) of the paper's cell; success: (percent, NaN); NaN where the paper has none."""
         for row in self.paper:
             if row["model"] == model and noise_label(row["noise"]) == noise_label(noise):
-                value = row.get(PAPER_KEYS[metric])
+                value = row.get(catalog.get(metric).paper)
                 if isinstance(value, (list, tuple)):
                     return float(value[0]), float(value[1])
                 if value is not None:
@@ -262,14 +257,14 @@ def table_rules(rows: pd.DataFrame, spec: TableSpec) -> str:
 
 
 def _cells(wide: pd.DataFrame, metric: str) -> tuple[np.ndarray, dict]:
-    """One metric's per-seed values (seed order, x 100 for PERCENT) and its summary columns:
+    """One metric's per-seed values (seed order, x 100 for a rate or fraction) and its summary columns:
     mean (a rate: 100 k / n, its k successes of n episodes over the seeds), std (ddof 1) over
     the seeds, 95% interval (a rate: binomial_ci(k, n); else bootstrap_ci of the seeds' values)."""
     finite = np.isfinite(wide[metric].to_numpy(float))
     per_seed = wide[metric].to_numpy(float)[finite]
-    scaled = per_seed * (100.0 if metric in PERCENT else 1.0)
+    scaled = per_seed * (100.0 if _percent(metric) else 1.0)
     std = float(scaled.std(ddof=1)) if len(scaled) > 1 else math.nan
-    if metric in RATES:
+    if _rate(metric):
         episodes = (np.ones(len(per_seed)) if metric in ONE_EPISODE
                     else wide["episodes"].to_numpy(float)[finite])
         k, n = int(np.rint(per_seed * episodes).sum()), int(episodes.sum())
@@ -297,22 +292,22 @@ def summarise(frame: pd.DataFrame, spec: TableSpec) -> pd.DataFrame:
             status = runs.drop_duplicates("seed").set_index("seed")["status"]
             ok = runs[runs["status"] == "ok"]
             wide = (ok.pivot(index="seed", columns="metric", values="value")
-                    .reindex(columns=list(TIDY_METRICS)).sort_index())
+                    .reindex(columns=list(tidy_metrics())).sort_index())
             n_ok, n_failed = int((status == "ok").sum()), int((status != "ok").sum())
             row = {"table": spec.table, "env": spec.env, "profile": spec.profile, "noise": noise,
                    "model": model, "role": "compared" if model in spec.models else "reference",
                    "rules": rules, "seeds": spec.seeds, "n_ok": n_ok, "n_failed": n_failed,
                    "n_missing": spec.seeds - n_ok - n_failed}
-            for metric in SUMMARY_METRICS:
+            for metric in catalog.tabled():
                 values[model, metric], cells = _cells(wide, metric)
                 row.update(cells)
-                if metric in PAPER_KEYS:
+                if catalog.get(metric).paper:
                     paper_mean, paper_std = spec.paper_value(model, noise, metric)
                     row[f"paper_{metric}_mean"], row[f"paper_{metric}_std"] = paper_mean, paper_std
             out.append(row)
         if len(spec.models) >= 2:
             first, second = spec.models[:2]
-            for metric in SUMMARY_METRICS:
+            for metric in catalog.tabled():
                 p = welch_p(values[first, metric], values[second, metric])
                 for row in out[-len(spec.all_models):]:
                     row[f"{metric}_p"] = p if row["model"] in (first, second) else math.nan
@@ -332,7 +327,7 @@ def _cell(mean: float, std: float, metric: str, paper: bool = False,
     rate as `mean%`; then ` [low, high]` where an interval is given."""
     if not math.isfinite(mean):
         return DASH
-    if metric in RATES:
+    if _rate(metric):
         text, digits = f"{mean:.0f}%", 0   # the paper's rates are multiples of 5%
     elif paper:
         return f"{_as_printed(mean)} ± {_as_printed(std)}" if math.isfinite(std) else _as_printed(mean)
@@ -354,16 +349,13 @@ def _p(p: float) -> str:
     return ("<0.001" if p < 0.001 else f"{p:.3f}") + ("*" if p < SIGNIFICANT else "")
 
 
-# The paper's planning losses are not shown beside ours: it does not state its Q and R, so
-# absolute planning losses are not comparable (docs/design.md, Planning cost); the rest are.
-NOT_COMPARABLE = ("plan_loss",)
-
-
-def _with_paper(metric: str, paper: bool, metrics: tuple[str, ...] = METRICS) -> bool:
-    """Whether the paper's value sits beside ours: not where not comparable, nor beside the rate
-    over several episodes (the paper's is one episode per seed: it sits beside success_first)."""
-    several = metric == "success" and "success_first" in metrics
-    return paper and metric not in NOT_COMPARABLE and not several
+def _with_paper(metric: str, paper: bool, metrics: tuple[str, ...]) -> bool:
+    """Whether the paper's value sits beside ours: where the catalog says it is comparable
+    (not the planning loss: docs/design.md, Planning cost), and not beside a rate over several
+    episodes (the paper's is one episode per seed: it sits beside success_first)."""
+    m = catalog.get(metric)
+    beside_several = m.title_several is not None and any(catalog.get(x).several for x in metrics)
+    return paper and m.paper is not None and m.comparable and not beside_several
 
 
 def several_episodes(summary: pd.DataFrame) -> bool:
@@ -373,13 +365,19 @@ def several_episodes(summary: pd.DataFrame) -> bool:
 
 
 def paper_metrics(summary: pd.DataFrame) -> tuple[str, ...]:
-    """The paper table's columns: METRICS, or SEVERAL_METRICS where runs planned several episodes."""
-    return SEVERAL_METRICS if several_episodes(summary) else METRICS
+    """The paper table's columns (bench.metrics.catalog, table "paper"), with the columns shown
+    only where runs planned several episodes if they did."""
+    return catalog.names("paper", several=several_episodes(summary))
+
+
+def goal_metrics() -> tuple[str, ...]:
+    return catalog.names("goal")
 
 
 def title(metric: str, metrics: tuple[str, ...]) -> str:
-    return (SEVERAL_TITLES.get(metric, TITLES[metric]) if "success_first" in metrics
-            else TITLES[metric])
+    m = catalog.get(metric)
+    several = any(catalog.get(x).several for x in metrics)
+    return m.title_several if several and m.title_several else m.title
 
 
 def _seeds(row) -> str:
@@ -393,7 +391,7 @@ def header(metrics: tuple[str, ...], paper: bool) -> list[str]:
                                        (title(m, metrics), "paper")[:1 + _with_paper(m, paper, metrics)]]
 
 
-def table_rows(summary: pd.DataFrame, spec: TableSpec, metrics: tuple[str, ...] = METRICS,
+def table_rows(summary: pd.DataFrame, spec: TableSpec, metrics: tuple[str, ...],
                paper: bool = True, ci: bool = False) -> list[list[str]]:
     """The display rows (Σ, model, seeds, then ours [| paper] per metric, ours with its interval
     if `ci`), with a p-value row per noise level after the compared models."""
@@ -407,7 +405,7 @@ def table_rows(summary: pd.DataFrame, spec: TableSpec, metrics: tuple[str, ...] 
                             else (math.nan, math.nan))
                 cells.append(_cell(row[f"{metric}_mean"], row[f"{metric}_std"], metric,
                                    ci=interval))
-                n = row.get(f"{metric}_n", 0) if metric in RATES else 0
+                n = row.get(f"{metric}_n", 0) if _rate(metric) else 0
                 if n and n > row["n_ok"]:   # the runs planned several episodes each: say how many
                     cells[-1] += f" of {int(n)}"
                 if _with_paper(metric, paper, metrics):
@@ -471,7 +469,7 @@ def to_markdown(summary: pd.DataFrame, spec: TableSpec, ci: bool = False) -> str
     lines = [f"### Table {spec.table}: {spec.title}", "", note(spec, summary, ci), "",
              *_md_table(summary, spec, paper_metrics(summary), True, ci), "",
              f"#### Table {spec.table}, goal metrics", "", goal_note(ci), "",
-             *_md_table(summary, spec, GOAL_METRICS, False, ci)]
+             *_md_table(summary, spec, goal_metrics(), False, ci)]
     return "\n".join(lines) + "\n"
 
 
@@ -510,7 +508,7 @@ def to_latex(summary: pd.DataFrame, spec: TableSpec) -> str:
     """The two tables as booktabs tables (needs \\usepackage{booktabs}), cells with intervals."""
     lines = _latex_table(summary, spec, paper_metrics(summary), True, f"{spec.title}. {note(spec, summary, True)}",
                          f"tbl:{spec.name}")
-    lines += _latex_table(summary, spec, GOAL_METRICS, False,
+    lines += _latex_table(summary, spec, goal_metrics(), False,
                           f"{spec.title}, goal metrics. {goal_note(True)}", f"tbl:{spec.name}-goal")
     return "\n".join(lines) + "\n"
 

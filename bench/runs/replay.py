@@ -24,6 +24,7 @@ from bench.config import UsageError, compose, derived_sizes
 from bench.domains import domain_of
 from bench.domains.base import Domain
 from bench.learn.models import MODELS, build_model
+from bench.metrics.latent_maps import map_cell
 from bench.runs.recording import (LATENT_MAP_FILE, RECORDING_FILE, ArtifactsFailed, record_run,
                              rerun_command, rerun_env)
 
@@ -150,6 +151,8 @@ def record_from_checkpoint(path: Path) -> tuple[dict, object]:
     files = record_run(run.path, cfg=run.cfg, domain=run.domain, model=run.model,
                        test_set=held_out, episode=episode, trace=trace,
                        history=read_history(run.path))
+    if run.model is not None and rundirs.read_map_cell(run.path) is None:
+        rundirs.write_map_cell(run.path, map_cell(run.model, run.domain))   # Figure 3's cell
     return files, episode
 
 

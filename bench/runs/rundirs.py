@@ -38,7 +38,7 @@ from bench.io import (CPUINFO, atomic_write, atomic_write_json, atomic_write_tex
 log = logging.getLogger(__name__)
 
 METRICS, CONFIG, CHECKPOINT, TRAIN_LOG = "metrics.json", "config.yaml", "checkpoint.pt", "train_log.csv"
-MAP_CELL = "map_cell.npz"     # a learned run's Figure 3 cell (bench.runs.recording.map_cell), some kB
+MAP_CELL = "map_cell.npz"     # a learned run's Figure 3 cell (bench.metrics.latent_maps.map_cell), some kB
 MAP_CELL_KEYS = ("latents", "colors", "encoded", "predicted")
 PARTIAL = ".partial"
 _NOISE, _SEED = re.compile(r"noise=(.+)"), re.compile(r"seed=(\d+)")
@@ -333,7 +333,7 @@ def has_map_cell(run: str | Path) -> bool:
 
 
 def write_map_cell(run: str | Path, cell: dict) -> None:
-    """The run's map_cell.npz: the arrays MAP_CELL_KEYS of bench.runs.recording.map_cell."""
+    """The run's map_cell.npz: the arrays MAP_CELL_KEYS of bench.metrics.latent_maps.map_cell."""
     import numpy as np
 
     arrays = {k: np.asarray(cell[k]) for k in MAP_CELL_KEYS}

@@ -24,6 +24,7 @@ from tqdm.auto import tqdm
 from bench.config import derived_sizes, validate
 from bench.domains.data import load_or_generate
 from bench.domains import build_domain, domain_of
+from bench.metrics import catalog
 from bench.learn.eigenmap import eigenmap, fit_encoder_to
 from bench.planning.episodes import plan_episode
 from bench.hardware import HardwareError, resolve_device, resolve_precision
@@ -31,7 +32,8 @@ from bench.metrics.evaluate import latent_means, linear_r2, planning_inputs, pre
 from bench.io import check_writable
 from bench.learn.models import MODELS, build_model
 from bench.learn.parallel import train_parallel
-from bench.runs.recording import ArtifactsFailed, map_cell, record_run
+from bench.metrics.latent_maps import map_cell
+from bench.runs.recording import ArtifactsFailed, record_run
 from bench.runs.rundirs import (MAP_CELL, CheckpointError, cache_dir, checkpoint_path, differences,
                            existing_run_of, group_checkpoint, has_config, identity,
                            load_checkpoint, load_config, read_metrics, run_dir, save_checkpoint,
@@ -42,8 +44,6 @@ from bench.learn.train import BlurCurriculum, TrainingDiverged, history_csv, tra
 
 log = logging.getLogger(__name__)
 
-METRIC_KEYS = ("recon_loss", "pred_loss", "plan_loss", "success", "reached", "final_goal_error",
-               "success_strict", "time_in_goal", "success_clean", "plan_loss_clean", "latent_r2")
 
 
 def preflight(cfg) -> Path:
@@ -243,7 +243,7 @@ def _begin(cfg) -> _Run | dict:
     domain = domain_of(cfg)
     metrics: dict = {"model": cfg.model.name, "env": cfg.env.name, "noise": float(cfg.noise),
                      "seed": int(cfg.seed), "profile": cfg.profile.name, "status": "ok",
-                     "reason": None, "rules": domain.rules(), **{k: None for k in METRIC_KEYS},
+                     "reason": None, "rules": domain.rules(), **{k: None for k in catalog.names(recorded=True)},
                      "train_seconds": 0.0, "plan_seconds": 0.0, "data_seconds": 0.0,
                      "versions": versions(), "sizes": sizes.__dict__, "precision": cfg.precision,
                      "parallel_seeds": int(cfg.train.parallel_seeds) if entry.learned else 1}
@@ -269,7 +269,7 @@ def _unavailable(cfg, final: Path, err: HardwareError) -> dict:
         return finished
     metrics = {"model": cfg.model.name, "env": cfg.env.name, "noise": float(cfg.noise),
                "seed": int(cfg.seed), "profile": cfg.profile.name, "status": "failed",
-               "reason": str(err), **{k: None for k in METRIC_KEYS}, "train_seconds": 0.0,
+               "reason": str(err), **{k: None for k in catalog.names(recorded=True)}, "train_seconds": 0.0,
                "plan_seconds": 0.0, "data_seconds": 0.0, "versions": versions()}
     final.mkdir(parents=True, exist_ok=True)
     write_config(final, cfg)

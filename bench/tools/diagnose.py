@@ -120,7 +120,7 @@ def open_loop(domain, model, starts: np.ndarray, z0: np.ndarray, steps: int,
     `steps` true noise-free steps under random actions. Returns the true states [K+1, N, ds],
     the encodings of their observations [K+1, N, n_z] and the model's latent rollout from z0
     [K+1, N, n_z]."""
-    from bench.runs.recording import encode_observations, true_trajectory_obs
+    from bench.metrics.latent_maps import encode_observations, true_trajectory_obs
 
     actions = np.stack([domain.sample_actions(rng, len(starts)) for _ in range(steps)])
     states = [starts]
@@ -134,7 +134,7 @@ def open_loop(domain, model, starts: np.ndarray, z0: np.ndarray, steps: int,
 
 def diagnose(run_dir: Path, steps: int = 10, n_starts: int = 200, out=sys.stdout) -> dict:
     from bench.metrics.evaluate import AffineReadout, latent_means
-    from bench.runs.recording import encode_states
+    from bench.metrics.latent_maps import encode_states
     from bench.runs.replay import load_run, planning_generator, replan, held_out_set
 
     run = load_run(run_dir)
@@ -212,7 +212,7 @@ def latent_costs(run, episode) -> dict:
     from bench.config import derived_sizes
     from bench.planning.episodes import plan_episode
     from bench.learn.models import MODELS
-    from bench.runs.recording import encode_observations, encode_states, true_trajectory_obs
+    from bench.metrics.latent_maps import encode_observations, encode_states, true_trajectory_obs
 
     cfg, domain, model = run.cfg, run.domain, run.model
     H = derived_sizes(cfg).mpc_horizon
