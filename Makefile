@@ -83,7 +83,7 @@ bench:
 DEVICE ?= cuda
 GPU_CHECK_ARGS ?=
 gpu-check:
-	$(PY) -m bench.tools.gpu_check device=$(DEVICE) $(GPU_CHECK_ARGS)
+	$(PY) -m bench.cli gpu-check device=$(DEVICE) $(GPU_CHECK_ARGS)
 
 # Each table: the grid's size and time estimate, the sweep (resumable: rerun to finish a killed
 # one), then the table from whatever runs exist, even when some runs failed.

@@ -20,18 +20,27 @@
     rce-bench archive RESULTS_DIR DEST     each finished run's record (metrics, config, train
                                            log, map cell) copied into DEST, which alone
                                            rebuilds tables and figure3
-    rce-bench diagnose RUN_DIR ... [--replan KEY=VALUE ...]
+    rce-bench diagnose RUN_DIR ... [--replan KEY=VALUE ...] [--losses] [--eigenmap GRAPH ...]
                                            a learned run's model against its planner: latent map,
                                            open-loop drift, the episode re-planned (bench/tools/diagnose.py)
+    rce-bench planar-maps RUN_DIR ... | --data RESULTS_DIR SEED [NOISE]
+                                           planar maps' folds: per-coordinate latent_r2, the ring's
+                                           winding number; or a training set's crossings
+    rce-bench chaos [--kills N] [--seed S] [--keep DIR] [SWEEP KEY=VALUE ...]
+                                           kill a sweep at random moments, resume it, and compare
+                                           with an uninterrupted one (kill-safety check)
     rce-bench list                         the models, envs, profiles and experiments there are
     rce-bench perf [parts=...] [env=...]   the benchmark (make bench): throughput vs the matmul
                                            peak, planning, data generation, end-to-end runs
+    rce-bench gpu-check [device=cuda] ...  make gpu-check: the one call a session holding a GPU
+                                           makes (runs on the CPU too: device=cpu)
 
 Bad input (an unknown name, a wrong type, an invalid value, an unwritable folder) ends with a
 one-paragraph message and exit code 2, before anything is written to results/.
 """
 from __future__ import annotations
 
+import logging
 import math
 import os
 import sys
@@ -39,10 +48,11 @@ from pathlib import Path
 
 # composing a config from overrides is the library's (bench.config), so that no library module
 # needs this one; UsageError and compose are re-exported here for the command line's callers
-from bench.config import (CONF_DIR, GROUPS, UsageError, check_group_overrides, compose,
-                          experiment_overrides, group_options, one_paragraph, override_key)
+from bench.config import (CONF_DIR, GROUPS, InputError, UsageError, check_group_overrides,
+                          compose, experiment_overrides, group_options, one_paragraph, override_key)
 from bench.io import process_defaults, setup_logging
 
+log = logging.getLogger(__name__)
 USAGE = __doc__.split("\n\n")[1]
 __all__ = ["CONF_DIR", "UsageError", "compose", "main"]
 
@@ -290,16 +300,89 @@ def cmd_list(args: list[str]) -> int:
     return 0
 
 
-def cmd_record(args: list[str]) -> int:
-    from bench.runs.replay import cmd_record as record
+def _run_dir_from_args(args: list[str]) -> Path:
+    from bench.runs import rundirs
 
-    return record(args)
+    if not args:
+        raise UsageError("give a run directory (results/runs/<profile>/<env>/<model>/noise=<n>/"
+                         "seed=<s>) or the run's overrides (model=rce env=planar noise=2 seed=0 ...)")
+    key = args[0].partition("=")[0]
+    if "=" not in args[0] or "/" in key or Path(args[0]).exists():
+        # a run folder (its path has "=" in it too: noise=0/seed=0), which says everything
+        if len(args) > 1:
+            raise UsageError(f"{args[0]} is a run folder, which names the run alone: drop "
+                             f"{' '.join(args[1:])} (or give the run's overrides instead of a folder)")
+        return Path(args[0])
+    return rundirs.existing_run_of(compose(args))
+
+
+def cmd_record(args: list[str]) -> int:
+    """`rce-bench record <run dir | overrides>`: recording.rrd and latent_map.png (and a learned
+    run's map_cell.npz) from the run's checkpoint, re-planning its episode with the same seed;
+    no training."""
+    import numpy as np
+
+    from bench.runs import rundirs
+    from bench.runs.recording import ArtifactsFailed
+    from bench.runs.replay import record_from_checkpoint
+
+    path = _run_dir_from_args(args)
+    try:
+        files, episode = record_from_checkpoint(path)
+    except ArtifactsFailed as err:
+        print(f"rce-bench: error: could not write {' and '.join(err.failed)} in {path}: {err}",
+              file=sys.stderr)
+        return 1
+    path = Path(path).resolve()
+    note = ""
+    metrics = rundirs.read_metrics(path)
+    if metrics is not None:
+        ran = metrics.get("plan_loss")
+        now = float(np.mean(episode.plan_loss))
+        if ran is not None:
+            same = np.isclose(now, ran, rtol=1e-6, atol=1e-9)
+            note = (f" (episode re-planned: planning loss {now:.4f}, "
+                    f"{'as in the run' if same else f'the run had {ran:.4f}'})")
+            if not same:
+                log.warning("the re-planned episode differs from the run's: planning loss "
+                            "%.6f vs %.6f", now, ran)
+        if "artifacts_failed" in metrics:   # the files a run could not write now exist
+            metrics.pop("artifacts_failed")
+            metrics["files"] = files
+            rundirs.write_metrics(path, metrics)
+    print(f"wrote {path / files['recording']} and {path / files['latent_map']}{note}")
+    return 0
+
+
 
 
 def cmd_view(args: list[str]) -> int:
-    from bench.runs.replay import cmd_view as view
+    """`rce-bench view <run dir | recording.rrd>`: the rerun viewer where there is a display,
+    else the command that opens it. The viewer's own server listens on 127.0.0.1 only."""
+    import subprocess
 
-    return view(args)
+    from bench.runs import rundirs
+    from bench.runs.recording import LATENT_MAP_FILE, RECORDING_FILE, rerun_command, rerun_env
+
+    if len(args) != 1:
+        raise UsageError("give one run directory (or a .rrd file) to view")
+    target = Path(args[0])
+    rrd = target if target.suffix == ".rrd" else target / RECORDING_FILE
+    if not rrd.is_file():
+        if target.is_dir() and rundirs.has_config(target):
+            raise UsageError(f"{str(target)!r} has no {RECORDING_FILE} yet; make it with "
+                             f"`rce-bench record {target}`")
+        raise UsageError(f"{str(target)!r} is not a run directory or a .rrd recording")
+    has_display = bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+    if not has_display:
+        print(f"no display here; on a machine with one, open the recording with\n"
+              f"    rerun {rrd}\n"
+              f"(rerun-sdk's viewer; `rerun analytics disable` turns its usage statistics off)\n"
+              f"or look at the same latent map as a picture: {rrd.parent / LATENT_MAP_FILE}")
+        return 0
+    command = rerun_command("--bind", "127.0.0.1", "--port", "auto", str(rrd))
+    log.info("opening %s in the rerun viewer", rrd)
+    return subprocess.call(command, env=rerun_env())
 
 
 def cmd_figure(args: list[str]) -> int:
@@ -362,15 +445,50 @@ def _is_option(arg: str, keys: tuple[str, ...]) -> bool:
     return bool(sep) and key in keys
 
 
+def _tool(name: str, module, args: list[str]) -> int:
+    """A tool's subcommand: its options (module.arguments) parsed here, then module.run."""
+    import argparse
+
+    parser = argparse.ArgumentParser(prog=f"rce-bench {name}",
+                                     description=module.__doc__.split("\n\n")[0])
+    module.arguments(parser)
+    options = parser.parse_args(args)   # argparse: its own one-line error, exit 2
+    return module.run(options)          # its InputError: main's one paragraph, exit 2
+
+
 def cmd_diagnose(args: list[str]) -> int:
-    """bench.tools.diagnose's command line (its own options: python -m bench.tools.diagnose --help)."""
+    """rce-bench diagnose (bench/tools/diagnose.py)."""
     from bench.tools import diagnose
-    return diagnose.main(args)
+    return _tool("diagnose", diagnose, args)
 
 
-COMMANDS = {"diagnose": cmd_diagnose, "report": cmd_report, "run": cmd_run, "perf": cmd_perf, "sweep": cmd_sweep, "table": cmd_table, "record": cmd_record,
-            "view": cmd_view, "figure3": cmd_figure, "calibrate": cmd_calibrate,
-            "compare": cmd_compare, "archive": cmd_archive, "list": cmd_list}
+def cmd_planar_maps(args: list[str]) -> int:
+    """rce-bench planar-maps (bench/tools/planar_maps.py)."""
+    from bench.tools import planar_maps
+    return _tool("planar-maps", planar_maps, args)
+
+
+def cmd_chaos(args: list[str]) -> int:
+    """rce-bench chaos (bench/tools/chaos.py)."""
+    from bench.tools import chaos
+    return _tool("chaos", chaos, args)
+
+
+def cmd_gpu_check(args: list[str]) -> int:
+    """rce-bench gpu-check [device=cuda] ... (make gpu-check; bench/tools/gpu_check.py)."""
+    from bench.tools import gpu_check
+    try:
+        opts = gpu_check.parse(args)
+    except gpu_check.GpuCheckError as err:
+        raise UsageError(str(err)) from None
+    return gpu_check.check(opts)
+
+
+COMMANDS = {"run": cmd_run, "sweep": cmd_sweep, "table": cmd_table, "figure3": cmd_figure,
+            "report": cmd_report, "record": cmd_record, "view": cmd_view,
+            "calibrate": cmd_calibrate, "compare": cmd_compare, "archive": cmd_archive,
+            "list": cmd_list, "diagnose": cmd_diagnose, "planar-maps": cmd_planar_maps,
+            "chaos": cmd_chaos, "perf": cmd_perf, "gpu-check": cmd_gpu_check}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -390,7 +508,7 @@ def main(argv: list[str] | None = None) -> int:
         if command is None:
             raise UsageError(f"unknown command {args[0]!r}; valid: {', '.join(COMMANDS)}")
         return command(args[1:])
-    except UsageError as err:
+    except InputError as err:   # UsageError, ConfigError, a library's own (RunFolderError, ...)
         print(f"rce-bench: error: {err}", file=sys.stderr)
         return 2
     except KeyboardInterrupt as err:

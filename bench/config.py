@@ -20,7 +20,13 @@ CONF_DIR = REPO_ROOT / "conf"
 GROUPS = ("model", "env", "profile", "experiment")
 
 
-class ConfigError(ValueError):
+class InputError(ValueError):
+    """Bad input a user can fix (a value, a name, a folder, a file): the library raises a
+    subclass, its message says what was wrong and what is valid; the command line prints it as
+    one paragraph with exit code 2."""
+
+
+class ConfigError(InputError):
     """A config value is invalid; the message names the key, the value and what is valid."""
 
 

@@ -146,7 +146,7 @@ def test_the_process_defaults_fill_only_what_the_environment_lacks(monkeypatch):
 
 
 @pytest.mark.parametrize("command", ["run", "sweep", "table", "figure3", "record", "perf", "archive",
-                                     "diagnose"])
+                                     "diagnose", "planar-maps", "chaos", "gpu-check"])
 def test_help_on_every_command_prints_its_usage_and_exits_0(command):
     out = rce_bench(command, "--help")
     assert out.returncode == 0, out.stderr
@@ -223,3 +223,22 @@ def test_bad_input_of_the_protocol_options_is_one_line_with_exit_2(tmp_path, cap
     err = capsys.readouterr().err
     assert needle in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
     assert not (tmp_path / "results" / "runs").exists()
+
+
+def test_the_tools_are_subcommands_whose_bad_input_is_one_line_and_exit_2(tmp_path, capsys):
+    from bench.cli import main
+
+    cases = [(["planar-maps"], "give one or more planar run folders"),
+             (["planar-maps", "--data", str(tmp_path), "x"], "SEED an integer"),
+             (["record", str(tmp_path)], "is not a run directory (no config.yaml)"),
+             (["diagnose", str(tmp_path), "--steps", "0"], "--steps and --starts must be >= 1"),
+             (["chaos", "--kills", "-1"], "--kills must be >= 0"),
+             (["gpu-check", "device=tpu"], "device")]
+    for args, needle in cases:
+        assert main(args) == 2, args
+        err = capsys.readouterr().err
+        assert err.startswith("rce-bench: error: ") and needle in err, (args, err)
+        assert len(err.strip().splitlines()) == 1, err
+    with pytest.raises(SystemExit) as exit_:   # argparse's own error: exit 2 too
+        main(["diagnose"])
+    assert exit_.value.code == 2 and "rce-bench diagnose" in capsys.readouterr().err

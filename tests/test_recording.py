@@ -11,7 +11,8 @@ import pytest
 import torch
 from PIL import Image
 
-from bench.cli import UsageError, compose
+from bench.cli import compose
+from bench.config import InputError
 from bench.config import derived_sizes
 from bench.domains.data import load_or_generate
 from bench.domains import domain_of
@@ -23,7 +24,8 @@ from bench.planning.policies import LatentMPCPolicy, OracleMPCPolicy
 from bench.metrics.latent_maps import PROBE_STEPS, Projection, map_cell, map_colors, map_states
 from bench.runs.recording import (IMAGE_STRIP, LATENT_MAP_FILE, PNG_DPI, PNG_INCHES, RECORDING_FILE,
                                   record_run, rerun_command, rerun_env)
-from bench.runs.replay import cmd_record, cmd_view, load_run
+from bench.cli import cmd_record, cmd_view
+from bench.runs.replay import load_run
 
 SMOKE = ["model=rce", "env=planar", "profile=smoke"]
 HISTORY = [{"epoch": 0, "loss": 3.0, "bce_next": 2.0, "nll_z": 1.0, "seconds": 0.1},
@@ -179,22 +181,22 @@ def test_record_regenerates_a_finished_run_without_training(finished_run, capsys
 
 def test_record_and_view_reject_what_is_not_a_finished_run(finished_run, tmp_path, monkeypatch,
                                                            capsys):
-    with pytest.raises(UsageError, match="not a run directory"):
+    with pytest.raises(InputError, match="not a run directory"):
         cmd_record([str(tmp_path)])
-    with pytest.raises(UsageError, match="run directory"):
+    with pytest.raises(InputError, match="run directory"):
         cmd_record([])
     # a run folder's path holds "=" (noise=0/seed=0): it is a folder, never an override
-    with pytest.raises(UsageError, match="is a run folder, which names the run alone: drop results_dir=X"):
+    with pytest.raises(InputError, match="is a run folder, which names the run alone: drop results_dir=X"):
         cmd_record([str(finished_run), "results_dir=X"])
     broken = tmp_path / "runs" / "smoke" / "planar" / "rce" / "noise=0" / "seed=0"
     shutil.copytree(finished_run, broken)
     (broken / "checkpoint.pt").write_bytes(b"not a checkpoint")
-    with pytest.raises(UsageError, match="unreadable"):
+    with pytest.raises(InputError, match="unreadable"):
         cmd_record([str(broken)])
     (broken / "checkpoint.pt").unlink()
-    with pytest.raises(UsageError, match="no checkpoint.pt"):
+    with pytest.raises(InputError, match="no checkpoint.pt"):
         cmd_record([str(broken)])
-    with pytest.raises(UsageError, match="not a run directory or a .rrd"):
+    with pytest.raises(InputError, match="not a run directory or a .rrd"):
         cmd_view([str(tmp_path / "nowhere")])
 
     monkeypatch.delenv("DISPLAY", raising=False)

@@ -1,7 +1,5 @@
-"""A finished run rebuilt from its folder, and re-planned: `rce-bench record` and `view`.
-
-    rce-bench record <run dir>   regenerate a run's recording and PNG from its checkpoint
-    rce-bench view <run dir>     open the recording in the rerun viewer (or say how to)
+"""A finished run rebuilt from its folder, and re-planned (`rce-bench record`, `view`, `diagnose`
+and Figure 3 call it from bench.cli).
 
 The run's config comes back through bench.runs.rundirs.load_config (the one way to read a run
 back), its weights through bench.runs.rundirs.load_checkpoint.
@@ -10,23 +8,18 @@ from __future__ import annotations
 
 import csv
 import logging
-import os
-import subprocess
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
 import torch
 
 from bench.runs import rundirs
-from bench.config import UsageError, compose, derived_sizes
+from bench.config import InputError, derived_sizes
 from bench.domains import domain_of
 from bench.domains.base import Domain
 from bench.learn.models import MODELS, build_model
 from bench.metrics.latent_maps import map_cell
-from bench.runs.recording import (LATENT_MAP_FILE, RECORDING_FILE, ArtifactsFailed, record_run,
-                             rerun_command, rerun_env)
+from bench.runs.recording import record_run
 
 log = logging.getLogger(__name__)
 
@@ -48,14 +41,18 @@ class LoadedRun:
         return rundirs.results_root(self.path)
 
 
+class RunFolderError(InputError):
+    """A folder that is not a finished run (no config.yaml, no checkpoint, an unreadable one)."""
+
+
 def load_run(path: Path, device: str | torch.device = "cpu") -> LoadedRun:
-    """Rebuild a run from config.yaml and checkpoint.pt; UsageError when it is not a run dir
-    or its checkpoint is missing or unreadable."""
+    """Rebuild a run from config.yaml and checkpoint.pt; RunFolderError when it is not a run
+    dir or its checkpoint is missing or unreadable."""
     from omegaconf.errors import OmegaConfBaseException
 
     path = Path(path).resolve()
     if not path.is_dir() or not rundirs.has_config(path):
-        raise UsageError(f"{str(path)!r} is not a run directory (no config.yaml); a run "
+        raise RunFolderError(f"{str(path)!r} is not a run directory (no config.yaml); a run "
                          f"directory is results/runs/<profile>/<env>/<model>/noise=<level>/seed=<s>/")
     try:
         cfg = rundirs.load_config(path)
@@ -63,19 +60,19 @@ def load_run(path: Path, device: str | torch.device = "cpu") -> LoadedRun:
         domain = domain_of(cfg)
         model = build_model(cfg, domain, torch.device(device))
     except (OmegaConfBaseException, ValueError, KeyError, OSError) as err:
-        raise UsageError(f"cannot rebuild the run in {str(path)!r} from its config.yaml: "
+        raise RunFolderError(f"cannot rebuild the run in {str(path)!r} from its config.yaml: "
                          f"{err}") from None
     checkpoint = None
     if entry.learned:
         if not rundirs.has_checkpoint(path):
-            raise UsageError(f"{str(path)!r} has no checkpoint.pt (the run failed or is not "
+            raise RunFolderError(f"{str(path)!r} has no checkpoint.pt (the run failed or is not "
                              f"finished); rerun it with `rce-bench run ...`")
         try:
             checkpoint = rundirs.load_checkpoint(path, map_location=torch.device(device))
             model.load_state_dict(checkpoint["model"])
         except Exception as err:  # noqa: BLE001 - torch raises many types for a damaged file
             first_line = str(err).splitlines()[0] if str(err) else ""
-            raise UsageError(f"checkpoint {str(rundirs.checkpoint_path(path))!r} is unreadable or "
+            raise RunFolderError(f"checkpoint {str(rundirs.checkpoint_path(path))!r} is unreadable or "
                              f"does not fit the run's model ({type(err).__name__}: "
                              f"{first_line})") from None
         model.eval()
@@ -154,72 +151,3 @@ def record_from_checkpoint(path: Path) -> tuple[dict, object]:
     if run.model is not None and rundirs.read_map_cell(run.path) is None:
         rundirs.write_map_cell(run.path, map_cell(run.model, run.domain))   # Figure 3's cell
     return files, episode
-
-
-def _run_dir_from_args(args: list[str]) -> Path:
-    if not args:
-        raise UsageError("give a run directory (results/runs/<profile>/<env>/<model>/noise=<n>/"
-                         "seed=<s>) or the run's overrides (model=rce env=planar noise=2 seed=0 ...)")
-    key = args[0].partition("=")[0]
-    if "=" not in args[0] or "/" in key or Path(args[0]).exists():
-        # a run folder (its path has "=" in it too: noise=0/seed=0), which says everything
-        if len(args) > 1:
-            raise UsageError(f"{args[0]} is a run folder, which names the run alone: drop "
-                             f"{' '.join(args[1:])} (or give the run's overrides instead of a folder)")
-        return Path(args[0])
-    return rundirs.existing_run_of(compose(args))
-
-
-def cmd_record(args: list[str]) -> int:
-    """`rce-bench record <run dir | overrides>`: recording.rrd and latent_map.png from the
-    run's checkpoint, re-planning its episode with the same seed; no training."""
-    path = _run_dir_from_args(args)
-    try:
-        files, episode = record_from_checkpoint(path)
-    except ArtifactsFailed as err:
-        print(f"rce-bench: error: could not write {' and '.join(err.failed)} in {path}: {err}",
-              file=sys.stderr)
-        return 1
-    path = Path(path).resolve()
-    note = ""
-    metrics = rundirs.read_metrics(path)
-    if metrics is not None:
-        ran = metrics.get("plan_loss")
-        now = float(np.mean(episode.plan_loss))
-        if ran is not None:
-            same = np.isclose(now, ran, rtol=1e-6, atol=1e-9)
-            note = (f" (episode re-planned: planning loss {now:.4f}, "
-                    f"{'as in the run' if same else f'the run had {ran:.4f}'})")
-            if not same:
-                log.warning("the re-planned episode differs from the run's: planning loss "
-                            "%.6f vs %.6f", now, ran)
-        if "artifacts_failed" in metrics:   # the files a run could not write now exist
-            metrics.pop("artifacts_failed")
-            metrics["files"] = files
-            rundirs.write_metrics(path, metrics)
-    print(f"wrote {path / files['recording']} and {path / files['latent_map']}{note}")
-    return 0
-
-
-def cmd_view(args: list[str]) -> int:
-    """`rce-bench view <run dir | recording.rrd>`: the rerun viewer where there is a display,
-    else the command that opens it. The viewer's own server listens on 127.0.0.1 only."""
-    if len(args) != 1:
-        raise UsageError("give one run directory (or a .rrd file) to view")
-    target = Path(args[0])
-    rrd = target if target.suffix == ".rrd" else target / RECORDING_FILE
-    if not rrd.is_file():
-        if target.is_dir() and rundirs.has_config(target):
-            raise UsageError(f"{str(target)!r} has no {RECORDING_FILE} yet; make it with "
-                             f"`rce-bench record {target}`")
-        raise UsageError(f"{str(target)!r} is not a run directory or a .rrd recording")
-    has_display = bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
-    if not has_display:
-        print(f"no display here; on a machine with one, open the recording with\n"
-              f"    rerun {rrd}\n"
-              f"(rerun-sdk's viewer; `rerun analytics disable` turns its usage statistics off)\n"
-              f"or look at the same latent map as a picture: {rrd.parent / LATENT_MAP_FILE}")
-        return 0
-    command = rerun_command("--bind", "127.0.0.1", "--port", "auto", str(rrd))
-    log.info("opening %s in the rerun viewer", rrd)
-    return subprocess.call(command, env=rerun_env())

@@ -1,6 +1,6 @@
 """Kill-and-resume check on a real sweep: kill it at random moments, rerun, compare.
 
-    python -m bench.tools.chaos [--kills 3] [--seed 0] [--keep DIR] [SWEEP OVERRIDES ...]
+    rce-bench chaos [--kills 3] [--seed 0] [--keep DIR] [SWEEP OVERRIDES ...]
 
 Runs the sweep (default: `experiment=table1 profile=smoke`) once uninterrupted as the reference,
 then again in a fresh results folder killed with SIGKILL (the whole process group, launcher
@@ -20,6 +20,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from bench.config import InputError
 from bench.runs import rundirs
 TIMING_KEYS = ("train_seconds", "plan_seconds", "data_seconds", "versions", "files")
 
@@ -53,13 +54,19 @@ def runs(results: Path) -> dict[str, dict]:
     return out
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+def arguments(parser: argparse.ArgumentParser) -> None:
+    """`rce-bench chaos`'s options (bench.cli parses them)."""
     parser.add_argument("--kills", type=int, default=3)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--keep", type=Path, default=None, help="work folder (default: a temp dir)")
-    args, overrides = parser.parse_known_args(argv)
-    overrides = overrides or ["experiment=table1", "profile=smoke"]
+    parser.add_argument("overrides", nargs="*", metavar="KEY=VALUE",
+                        help="the sweep's overrides (default: experiment=table1 profile=smoke)")
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.kills < 0:
+        raise InputError(f"--kills must be >= 0, not {args.kills}")
+    overrides = args.overrides or ["experiment=table1", "profile=smoke"]
     work = args.keep or Path(tempfile.mkdtemp(prefix="rce-chaos-"))
     rng = random.Random(args.seed)
     print(f"reference sweep: {' '.join(overrides)} -> {work / 'reference'}", flush=True)
@@ -87,6 +94,3 @@ def main(argv: list[str] | None = None) -> int:
     print("PASS" if ok else "FAIL")
     return 0 if ok else 1
 
-
-if __name__ == "__main__":
-    sys.exit(main())

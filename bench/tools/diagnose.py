@@ -1,14 +1,14 @@
 """Diagnostics that separate a learned model's errors from the planner's, for any domain.
 
-    python -m bench.tools.diagnose RUN_DIR [RUN_DIR ...] [--steps K] [--starts N]
-    python -m bench.tools.diagnose --losses RUN_DIR ...   recon and pred from the mean and sampled z
-    python -m bench.tools.diagnose RUN_DIR --replan env.mpc_horizon=30 plan.latent_q=10 ...
+    rce-bench diagnose RUN_DIR [RUN_DIR ...] [--steps K] [--starts N]
+    rce-bench diagnose --losses RUN_DIR ...   recon and pred from the mean and sampled z
+    rce-bench diagnose RUN_DIR --replan env.mpc_horizon=30 plan.latent_q=10 ...
         the run's episode re-planned with other planner settings, the model unchanged
-    python -m bench.tools.diagnose RUN_DIR ... --replan plan.episodes=20
+    rce-bench diagnose RUN_DIR ... --replan plan.episodes=20
         each run's model planning 20 episodes instead of one; several runs end with one line per
         (env, model, variant, noise, profile, precision): episodes that succeed, pooled over
         the runs, and the seeds' mean success and planning loss
-    python -m bench.tools.diagnose RUN_DIR --eigenmap overlap knn:10 knn:20
+    rce-bench diagnose RUN_DIR --eigenmap overlap knn:10 knn:20
         the eigenmap start's targets (env.eigenmap_graph, bench/learn/eigenmap.py) of the run's
         training set, per graph: R^2 of their affine read-out of each regression feature, the
         latent map's own measure, before a training run is spent on them
@@ -42,6 +42,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
+
+from bench.config import InputError
 
 def feature_error(f_hat: np.ndarray, f: np.ndarray, spread: np.ndarray) -> float:
     """RMS over the samples and features of (f_hat - f) / spread: 0 exact, 1 about as far as the
@@ -139,7 +141,7 @@ def diagnose(run_dir: Path, steps: int = 10, n_starts: int = 200, out=sys.stdout
 
     run = load_run(run_dir)
     if run.model is None:
-        raise ValueError(f"{run_dir}: not a learned model's run (nothing to diagnose)")
+        raise InputError(f"{run_dir}: not a learned model's run (nothing to diagnose)")
     domain, model = run.domain, run.model
     test = held_out_set(run)
     z = latent_means(model, test, run.device).double().numpy()
@@ -260,10 +262,10 @@ def replan_with(run_dir: Path, overrides: list[str], out=sys.stdout) -> dict:
     for item in overrides:
         key, sep, value = item.partition("=")
         if not sep or not any(key == k or (k.endswith(".") and key.startswith(k)) for k in REPLAN_KEYS):
-            raise ValueError(f"--replan {item!r}: give KEY=VALUE with KEY one of "
+            raise InputError(f"--replan {item!r}: give KEY=VALUE with KEY one of "
                              f"{', '.join(k + '*' if k.endswith('.') else k for k in REPLAN_KEYS)}")
         if OmegaConf.select(run.cfg, key, default="__missing__") == "__missing__":
-            raise ValueError(f"--replan {item!r}: the run's config has no {key!r}")
+            raise InputError(f"--replan {item!r}: the run's config has no {key!r}")
         OmegaConf.update(run.cfg, key, OmegaConf.create({"v": value}).v, merge=False)
     episode, _ = replan(run, planning_generator(run))
     result = {"plan_loss": float(np.mean(episode.plan_loss)), "success": float(np.mean(episode.success)),
@@ -329,7 +331,7 @@ def eigenmap_r2(run_dir: Path, graphs: list[str], out=sys.stdout) -> dict:
     for spec in graphs:
         graph, _, k = spec.partition(":")
         if graph not in EIGENMAP_GRAPHS or (graph == "knn") != k.isdigit() or k == "0":
-            raise ValueError(f"--eigenmap {spec!r}: give overlap or knn:K with K an integer >= 1")
+            raise InputError(f"--eigenmap {spec!r}: give overlap or knn:K with K an integer >= 1")
         targets, mask = eigenmap(train, int(run.cfg.env.n_z), graph=graph,
                                  neighbours=int(k) if k else None)
         z, f = targets[mask].double().numpy(), features[mask.numpy()]
@@ -349,7 +351,7 @@ def losses(run_dir: Path, draws: int = 3, out=sys.stdout) -> dict:
 
     run = load_run(run_dir)
     if run.model is None:
-        raise ValueError(f"{run_dir}: not a learned model's run (nothing to diagnose)")
+        raise InputError(f"{run_dir}: not a learned model's run (nothing to diagnose)")
     test = held_out_set(run)
     mean = prediction_losses(run.model, test, run.device)
     generator = torch.Generator().manual_seed(int(run.cfg.seed))
@@ -360,8 +362,8 @@ def losses(run_dir: Path, draws: int = 3, out=sys.stdout) -> dict:
     return {"mean": mean, "sampled": sampled}
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+def arguments(parser: argparse.ArgumentParser) -> None:
+    """`rce-bench diagnose`'s options (bench.cli parses them)."""
     parser.add_argument("runs", nargs="+", type=Path)
     parser.add_argument("--steps", type=int, default=10)
     parser.add_argument("--starts", type=int, default=200)
@@ -372,21 +374,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--eigenmap", nargs="+", metavar="GRAPH", default=None,
                         help="only the eigenmap start's targets of the run's training set, per "
                              "graph (overlap, knn:K), against the true state")
-    args = parser.parse_args(argv)
+
+
+def run(args: argparse.Namespace) -> int:
+    """The diagnostics asked for, run after run; InputError on a bad setting (bench.cli: exit 2)."""
     if args.steps < 1 or args.starts < 1:
-        parser.error("--steps and --starts must be >= 1")
+        raise InputError("--steps and --starts must be >= 1")
     replanned = []
     for run in args.runs:
         if args.replan is not None:
-            try:
-                replanned.append(replan_with(run, args.replan))
-            except ValueError as err:
-                parser.error(str(err))
+            replanned.append(replan_with(run, args.replan))
         elif args.eigenmap is not None:
-            try:
-                eigenmap_r2(run, args.eigenmap)
-            except ValueError as err:
-                parser.error(str(err))
+            eigenmap_r2(run, args.eigenmap)
         elif args.losses:
             losses(run)
         else:
@@ -395,9 +394,3 @@ def main(argv: list[str] | None = None) -> int:
         print("\n".join(replan_summary(replanned)))
     return 0
 
-
-if __name__ == "__main__":
-    from bench.io import process_defaults
-
-    process_defaults()
-    sys.exit(main())

@@ -1,6 +1,6 @@
-"""`make gpu-check` (`python -m bench.tools.gpu_check`): what a session that holds a GPU runs in one call.
+"""`make gpu-check` (`rce-bench gpu-check`): what a session that holds a GPU runs in one call.
 
-    python -m bench.tools.gpu_check [device=cuda] [smoke_envs=planar,pendulum,cartpole,arm]
+    rce-bench gpu-check [device=cuda] [smoke_envs=planar,pendulum,cartpole,arm]
                               [paper_envs=planar,cartpole,arm] [planar_epochs=500]
                               [conv_epochs=2] [n_train=0] [T=0] [out=DIR]
 
@@ -166,18 +166,3 @@ def check(opts: dict, stream=None) -> int:
     say(f"gpu-check: {'all runs ok' if not failed else f'{failed} run(s) FAILED'}")
     return 1 if failed else 0
 
-
-def main(args: list[str]) -> int:
-    try:
-        opts = parse(args)
-    except GpuCheckError as err:
-        print(f"gpu-check: error: {err}", file=sys.stderr)
-        return 2
-    return check(opts)
-
-
-if __name__ == "__main__":
-    from bench.io import process_defaults
-
-    process_defaults()
-    sys.exit(main(sys.argv[1:]))

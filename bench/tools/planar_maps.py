@@ -1,19 +1,20 @@
 """Diagnostics of planar latent maps and data, the numbers behind the analysis of folds (docs/findings/planar_folds.md).
 
-    python -m bench.tools.planar_maps RUN_DIR [RUN_DIR ...]   per finished planar run: latent_r2 per
+    rce-bench planar-maps RUN_DIR [RUN_DIR ...]   per finished planar run: latent_r2 per
         state coordinate, how the map keeps the distance from the arena's centre, the winding
         number of the ring around it, and the first steps of its planning episode
-    python -m bench.tools.planar_maps --data RESULTS_DIR SEED [NOISE]   the training set of a seed:
+    rce-bench planar-maps --data RESULTS_DIR SEED [NOISE]   the training set of a seed:
         transitions that cross between the four quadrants of the obstacles' cross, rejected
         moves, and latent_r2 of the eigenmap alone (bench/learn/eigenmap.py)
 """
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import numpy as np
 import torch
+
+from bench.config import InputError
 
 CENTRE = 20.5          # the arena's centre and the lines of the obstacles' cross, px
 
@@ -98,19 +99,28 @@ def _data(results_dir: Path, seed: int, noise: float) -> None:
           f"{linear_r2(targets[mask].double(), states[mask].double()):.3f}")
 
 
-def main(argv: list[str]) -> None:
-    from bench.io import process_defaults
-
-    process_defaults()
-    if not argv:
-        print(__doc__)
-        raise SystemExit(2)
-    if argv[0] == "--data":
-        _data(Path(argv[1]), int(argv[2]), float(argv[3]) if len(argv) > 3 else 0.0)
-        return
-    for run in argv:
-        _run(Path(run))
+def arguments(parser) -> None:
+    """`rce-bench planar-maps`'s options (bench.cli parses them)."""
+    parser.add_argument("runs", nargs="*", type=Path, metavar="RUN_DIR")
+    parser.add_argument("--data", nargs="+", metavar=("RESULTS_DIR", "SEED"),
+                        help="the training set of a seed: RESULTS_DIR SEED [NOISE]")
 
 
-if __name__ == "__main__":
-    main(sys.argv[1:])
+def run(args) -> int:
+    """Each run's map numbers, or the training set's (--data); InputError on bad input."""
+    if args.data is not None:
+        if args.runs or not 2 <= len(args.data) <= 3:
+            raise InputError("--data takes RESULTS_DIR SEED [NOISE] and no run folders")
+        try:
+            seed, noise = int(args.data[1]), float(args.data[2]) if len(args.data) > 2 else 0.0
+        except ValueError:
+            raise InputError(f"--data RESULTS_DIR SEED [NOISE]: SEED an integer, NOISE a number; "
+                             f"got {' '.join(args.data[1:])}") from None
+        _data(Path(args.data[0]), seed, noise)
+        return 0
+    if not args.runs:
+        raise InputError("give one or more planar run folders, or --data RESULTS_DIR SEED [NOISE]")
+    for run_dir in args.runs:
+        _run(run_dir)
+    return 0
+
