@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 
+from bench.domains import DOMAINS
 from bench.experiments import sweep
 from bench.cli import compose, main
 
@@ -205,11 +206,21 @@ def test_estimate_times_runs_of_the_precision_the_sweep_trains_in(tmp_path):
     assert sweep.per_run_seconds(cfg(), runs) == ({"rce": 100.0, "oracle": 2.0}, {"rce": 1, "oracle": 1})
     seconds, counts = sweep.per_run_seconds(cfg("precision=bf16"), runs)
     # the fp32 run does not time a bf16 one; the oracle trains nothing, so its runs still count
-    assert counts == {"rce": 0, "oracle": 1} and seconds["rce"] == sweep.LEARNED_SECONDS["quick"]["planar"]
+    assert counts == {"rce": 0, "oracle": 1} and seconds["rce"] == DOMAINS.get("planar").run_seconds["quick"]
     cartpole = cfg(e="table3")
     assert sweep.rough_seconds(cartpole, "rce", "bf16") == pytest.approx(
-        sweep.rough_seconds(cartpole, "rce") / sweep.BF16_SPEEDUP["cartpole"])
+        sweep.rough_seconds(cartpole, "rce") / DOMAINS.get("cartpole").bf16_speedup)
     assert sweep.estimate_precision(cfg("precision=auto")) in ("fp32", "bf16")
+
+
+def test_a_learned_runs_rough_seconds_are_its_domains(monkeypatch, tmp_path):
+    # the figures live on the domain: change them there and the estimate follows
+    monkeypatch.setattr(DOMAINS.get("arm"), "run_seconds", {"quick": 123.0, "paper": 4567.0})
+    monkeypatch.setattr(DOMAINS.get("arm"), "bf16_speedup", 2.0)
+    cfg = lambda *o: compose(["experiment=table4", f"results_dir={tmp_path}", *o])  # noqa: E731
+    assert sweep.rough_seconds(cfg(), "e2c") == 123.0
+    assert sweep.rough_seconds(cfg("profile=paper"), "rce", "bf16") == 4567.0 / 2.0
+    assert sweep.rough_seconds(cfg("profile=smoke"), "rce") == 123.0   # no smoke figure: quick's
 
 
 def test_the_estimate_counts_each_runs_start_up_beside_its_own_seconds():

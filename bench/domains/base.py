@@ -31,6 +31,16 @@ class Domain(abc.ABC):
 
     goal_params: tuple[str, ...] = ()   # the params that size the noise-free goal region r_0
 
+    # facts the tools ask of the domain (bench.experiments.sweep's estimates, bench.tools.perf):
+    # rough seconds of one learned run per profile, used until runs of that profile and domain
+    # have finished in the results folder (their measured seconds then replace these; each
+    # domain's module says where its figures come from); a domain without figures of its own
+    # gets the slowest domain's
+    run_seconds: dict[str, float] = {"smoke": 35.0, "quick": 1270.0, "paper": 550000.0}
+    bf16_speedup: float = 1.0       # training under precision=bf16 against fp32
+    convolutional: bool = False     # its models' encoder and decoder are convolutional
+    perf_data_samples: int = 1000   # samples `rce-bench perf parts=data` generates
+
     def __init__(self, params: dict, noise: float):
         self.params = dict(params)
         self.noise = float(noise)
@@ -155,6 +165,24 @@ class Domain(abc.ABC):
 def _is_number(value) -> bool:
     return (not isinstance(value, bool) and isinstance(value, (int, float))
             and bool(np.isfinite(value)))
+
+
+def table_domains() -> tuple[str, ...]:
+    """The domains of the paper's tables in table order (each registered with a "table<N>" tag)."""
+    out, n = [], 1
+    while names := DOMAINS.names(f"table{n}"):
+        out += names
+        n += 1
+    return tuple(out)
+
+
+def table_of(name: str) -> str:
+    """The paper's table of a table domain ("table3" for cartpole); KeyError otherwise."""
+    for n, domain in enumerate(table_domains(), start=1):
+        if domain == name:
+            return f"table{n}"
+    raise KeyError(f"{name!r} is not a domain of the paper's tables; they are: "
+                   f"{', '.join(table_domains())}")
 
 
 def build_domain(name: str, params: dict, noise: float) -> Domain:

@@ -36,6 +36,9 @@ _VIEW_HALF = 0.6  # m: the view is the square [-0.6, 0.6]^2 about the hinge (pol
 
 @DOMAINS.add("pendulum", "table2")
 class Pendulum(MujocoDomain):
+    # smoke: measured sweeps; quick: RCE seeds 1-4 on 2026-12-16, 21 min per run at 2 jobs;
+    # paper: 5 of its runs at the paper's sizes for 100 epochs, an estimate
+    run_seconds = {"smoke": 2.0, "quick": 1270.0, "paper": 3500.0}
     """Swing-up and balance of the suite's pendulum from two stacked images.
 
     Planning loss (Eq. 9): Q = diag(cost_q) on (theta, theta_dot) with the goal (0, 0), R = cost_r.

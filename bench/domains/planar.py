@@ -333,6 +333,11 @@ def _move(geometry: PlanarGeometry, s: np.ndarray, u: np.ndarray, unit_noise: np
 
 @DOMAINS.add("planar", "table1")
 class Planar(Domain):
+    # smoke: measured sweeps (make table1 PROFILE=smoke); quick: the Table 1 quick sweep of
+    # 2026-12-16, 80 runs at 2 jobs of 1 thread (rce 371 s, e2c 301 s per run, train + plan +
+    # data; the blur curriculum's first epochs cost twice a sharp epoch); paper: RCE seeds 0-4,
+    # 12-19 min per run on 1 thread
+    run_seconds = {"smoke": 1.0, "quick": 335.0, "paper": 950.0}
     """E2C's planar navigation system, rendered and collision-tested by MuJoCo.
 
     Dynamics (collision centre_box): s + clip(u, -3, 3) unless its 3x3-px box holds an obstacle

@@ -26,8 +26,15 @@ from omegaconf import OmegaConf
 
 LADDER = (0.0, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0)
 ORACLE_MIN, RANDOM_MAX = 0.95, 0.2     # of the seeds: 19 and 4 of 20
-# by role, the upper and the lower bound (the registry tags both "reference", not which is which)
-MODELS = ("oracle", "random")
+
+
+def bounds() -> tuple[str, str]:
+    """The models the registry tags "upper_bound" and "lower_bound" (the oracle, the random
+    policy): the goal region must let the first succeed and the second fail."""
+    from bench.learn.models import MODELS as REGISTRY
+
+    (upper,), (lower,) = REGISTRY.names("upper_bound"), REGISTRY.names("lower_bound")
+    return upper, lower
 
 
 def trajectories(cfg, seeds: int) -> dict:
@@ -39,7 +46,7 @@ def trajectories(cfg, seeds: int) -> dict:
 
     noise_levels = [float(x) for x in str(cfg.experiment.noise).split(",")]
     out = {}
-    for model in MODELS:
+    for model in bounds():
         for noise in noise_levels:
             run = OmegaConf.merge(cfg, {"model": {"name": model}, "noise": noise})
             domain = domain_of(cfg, noise)
@@ -80,13 +87,14 @@ def calibrate(cfg, seeds: int = 20) -> dict:
     noise_levels = sorted({noise for _, noise in runs})
     counts = {f"{model} noise={noise:g} kappa={kappa:g}":
               successes(domain, *runs[model, noise], kappa, noise)
-              for model in MODELS for noise in noise_levels for kappa in LADDER}
+              for model in bounds() for noise in noise_levels for kappa in LADDER}
 
     oracle_min, random_max = thresholds(seeds)
+    upper, lower = bounds()
 
     def passes(kappa: float) -> bool:
-        return all(counts[f"oracle noise={n:g} kappa={kappa:g}"] >= oracle_min
-                   and counts[f"random noise={n:g} kappa={kappa:g}"] <= random_max
+        return all(counts[f"{upper} noise={n:g} kappa={kappa:g}"] >= oracle_min
+                   and counts[f"{lower} noise={n:g} kappa={kappa:g}"] <= random_max
                    for n in noise_levels)
 
     good = [k for k in LADDER if passes(k)]

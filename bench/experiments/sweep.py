@@ -24,29 +24,9 @@ from typing import TextIO
 
 from bench.config import CONF_DIR, noise_label
 from bench.runs import rundirs
-# Rough seconds per run, used for a (profile, env, model) until runs of that profile and env have
-# finished here (their measured train + plan + data seconds then replace these). All on this
-# 2-core CPU machine, 2 parallel jobs of 1 torch thread each:
-# - smoke: measured sweeps (make table1..table4 PROFILE=smoke);
-# - quick planar: measured (the Table 1 quick sweep of 2026-12-16, 80 runs: rce 371 s, e2c 301 s
-#   per run, train + plan + data; the blur curriculum's first epochs cost twice a sharp epoch);
-# - quick pendulum: measured (RCE seeds 1-4, 2026-12-16: 21 min per run at 2 jobs); cartpole, arm
-#   at their quick sizes (conf/env_profile/): one epoch of E2C timed beside two other runs on the
-#   AMD EPYC (2026-12-18: cart-pole 62 s, arm 164 s per epoch) x their epochs, plus data and planning;
-#   the pilot's finished runs replace these (docs/results/table3.md, table4.md);
-# - paper planar: measured (RCE seeds 0-4, 12-19 min per run on 1 thread); the other envs x 5 of
-#   their runs at the paper's sizes for 100 epochs (500 epochs instead), estimates, not measurements.
-LEARNED_SECONDS = {
-    "smoke": {"planar": 1.0, "pendulum": 2.0, "cartpole": 10.0, "arm": 35.0},
-    "quick": {"planar": 335.0, "pendulum": 1270.0, "cartpole": 700.0, "arm": 1200.0},
-    "paper": {"planar": 950.0, "pendulum": 3500.0, "cartpole": 125000.0, "arm": 550000.0},
-}
-# Training under precision=bf16 against fp32, per env (1 on the MLP domains: planar and pendulum
-# step as fast in bf16 at batch 32, `rce-bench perf parts=train` and the compile part's eager
-# steps of 2026-12-16); cartpole: 3.5x (RCE 71 -> 248 samples/s, 1 thread, quiet machine,
-# results/reference/bench_1thread_cartpole_2026-12-16.json); arm: 1.9x (RCE 10 -> 19, 1 thread
-# beside a sweep, results/reference/bench_1thread_arm_2026-12-16.json).
-BF16_SPEEDUP = {"cartpole": 3.5, "arm": 1.9}
+# Rough seconds per learned run: each domain's run_seconds and bf16_speedup (bench/domains/), used
+# for a (profile, env, model) until runs of that profile and env have finished here (their
+# measured train + plan + data seconds then replace these).
 # oracle and random on planar (T = 40); other domains x T / 40. quick: measured in the same sweep
 # (oracle 0.8-1.2 s, random 0.1 s); paper: 10 iLQR iterations, x 2.
 REFERENCE_SECONDS = {
@@ -215,7 +195,7 @@ def plan(cfg, overrides: list[str]) -> Plan:
 def per_run_seconds(cfg, runs: list[RunKey]) -> tuple[dict[str, float], dict[str, int]]:
     """Seconds per run of each model: the mean measured time (train + plan + data) of finished
     runs of this profile and env, else of the env's other learned (or reference) models, else
-    the rough figures above (LEARNED_SECONDS, REFERENCE_SECONDS). A learned model's runs count
+    the rough figures (each domain's run_seconds, REFERENCE_SECONDS). A learned model's runs count
     only in the precision this sweep trains in (bf16 runs do not time fp32 ones)."""
     precision = estimate_precision(cfg)
     measured: dict[str, list[float]] = {}
@@ -277,15 +257,20 @@ def run_plan_line(cfg) -> str:
 
 
 def rough_seconds(cfg, model: str, precision: str = "fp32") -> float:
-    profile = cfg.profile.name if cfg.profile.name in LEARNED_SECONDS else "quick"
+    """A run's rough seconds before any run of its profile and env has finished here: a
+    reference model's from REFERENCE_SECONDS (scaled by T), a learned one's from its domain's
+    run_seconds (a profile it has no figure for: quick's) and bf16_speedup."""
+    from bench.domains import DOMAINS
+
     if model in reference_models():
+        profile = cfg.profile.name if cfg.profile.name in REFERENCE_SECONDS else "quick"
         T = cfg.profile.T if cfg.profile.T is not None else cfg.env.T
         base = REFERENCE_SECONDS[profile]
         scale = 1.0 if cfg.env.name == "planar" else max(1.0, T / PLANAR_T)
         return base.get(model, base["oracle"]) * scale
-    by_env = LEARNED_SECONDS[profile]
-    seconds = by_env.get(cfg.env.name, max(by_env.values()))
-    return seconds / BF16_SPEEDUP.get(cfg.env.name, 1.0) if precision == "bf16" else seconds
+    domain = DOMAINS.get(cfg.env.name)
+    seconds = domain.run_seconds.get(cfg.profile.name, domain.run_seconds["quick"])
+    return seconds / domain.bf16_speedup if precision == "bf16" else seconds
 
 
 def parallel_jobs(cfg, todo: int) -> tuple[int, str]:

@@ -56,8 +56,8 @@ def _build_e2c(cfg, domain: Domain) -> LatentModel:
 
 MODELS.add("rce", "learned")(ModelEntry(_build_rce, LatentMPCPolicy))
 MODELS.add("e2c", "learned")(ModelEntry(_build_e2c, LatentMPCPolicy))
-MODELS.add("oracle", "reference")(ModelEntry(None, OracleMPCPolicy))
-MODELS.add("random", "reference")(ModelEntry(None, RandomPolicy))
+MODELS.add("oracle", "reference", "upper_bound")(ModelEntry(None, OracleMPCPolicy))
+MODELS.add("random", "reference", "lower_bound")(ModelEntry(None, RandomPolicy))
 
 
 def build_model(cfg, domain: Domain, device: torch.device) -> LatentModel | None:

@@ -27,16 +27,19 @@ import tempfile
 import time
 from pathlib import Path
 
-OPTIONS = {"device": "cuda", "smoke_envs": "planar,pendulum,cartpole,arm",
+from omegaconf import OmegaConf
+
+from bench.config import CONF_DIR, InputError
+from bench.domains import table_domains, table_of
+
+ENVS = table_domains()   # the domains of the paper's tables, in table order
+OPTIONS = {"device": "cuda", "smoke_envs": ",".join(ENVS),
            "paper_envs": "planar,cartpole,arm", "planar_epochs": "500",
            "conv_epochs": "2", "n_train": "0", "T": "0", "out": ""}
-ENVS = ("planar", "pendulum", "cartpole", "arm")
-TABLE_OF = {"planar": ("table1", 4), "pendulum": ("table2", 3), "cartpole": ("table3", 3),
-            "arm": ("table4", 2)}          # the table and its noise levels
 PAPER_EPOCHS, PAPER_SEEDS, COMPARED = 500, 20, 2   # the paper profile: epochs, seeds; RCE and E2C
 
 
-class GpuCheckError(ValueError):
+class GpuCheckError(InputError):
     """Bad gpu-check input; the message says what is valid."""
 
 
@@ -89,7 +92,9 @@ def _throughput(run: dict, env: str, device: str, peak_gflops: float) -> dict:
     n, epochs = m["sizes"]["n_train"], run["epochs"]
     samples_per_s = n * epochs / max(m["train_seconds"], 1e-9)
     flops = bench_flops_per_sample(env, "rce", 32, torch.device(device))
-    table, levels = TABLE_OF[env]
+    table = table_of(env)
+    levels = len(str(OmegaConf.load(CONF_DIR / "experiment" / f"{table}.yaml").experiment.noise)
+                 .split(","))
     full_n = run["paper_n_train"]
     per_run = full_n * PAPER_EPOCHS / samples_per_s + float(m.get("plan_seconds") or 0.0) * run["plan_scale"]
     runs = COMPARED * levels * PAPER_SEEDS

@@ -49,10 +49,11 @@ import time
 from datetime import date
 from pathlib import Path
 
+from bench.domains import DOMAINS, table_domains
 from bench.runs import rundirs
 PARTS = ("peak", "train", "parallel", "plan", "data", "e2e", "compile")
 DEFAULT_PARTS = PARTS[:-1]
-ENVS = ("planar", "pendulum", "cartpole", "arm")
+ENVS = table_domains()   # the domains of the paper's tables, in table order
 PRECISIONS = ("fp32", "bf16")
 OPTIONS = {"parts": ",".join(DEFAULT_PARTS), "env": ",".join(ENVS), "device": "cpu", "threads": "0",
            "batch": "128", "seconds": "2", "out": "results/bench", "seeds": "5",
@@ -397,7 +398,7 @@ def run(opts: dict, stream=None) -> dict:
                             f"faults/step{'' if r['huge_pages'] else ', no huge pages'})")
     if "parallel" in parts:
         report["parallel"] = []
-        for env in [e for e in envs if e in ("planar", "pendulum")] or envs[:1]:
+        for env in [e for e in envs if not DOMAINS.get(e).convolutional] or envs[:1]:
             batch = int(_cfg([f"env={env}", "profile=paper"]).profile.batch_size)
             for model in ("rce", "e2c"):
                 r = bench_parallel(env, model, opts["seeds"], batch, device, secs)
@@ -419,7 +420,7 @@ def run(opts: dict, stream=None) -> dict:
     if "data" in parts:
         report["data"] = []
         for env in envs:
-            r = bench_data(env, 1000 if env in ("planar", "pendulum") else 300)
+            r = bench_data(env, DOMAINS.get(env).perf_data_samples)
             report["data"].append(r)
             say(f"data {env:8s} {r['image']:7s}: {r['frames_per_s']:7.0f} frames/s, "
                 f"{r['seconds_per_1000']:.2f} s per 1000 samples")
@@ -531,7 +532,7 @@ def targets(report: dict) -> list[dict]:
                 row = min(rows, key=lambda r: r["wall_seconds"])
                 met, value = row["wall_seconds"] <= limit, f"{row['wall_seconds']:.0f} s ({row.get('precision', 'fp32')})"
         elif what in ("conv", "mlp"):
-            envs = ("cartpole", "arm") if what == "conv" else ("planar", "pendulum")
+            envs = [e for e in ENVS if DOMAINS.get(e).convolutional == (what == "conv")]
             rows = [r for r in train if r["env"] in envs and r["batch"] == 32
                     and r.get("precision") == "bf16"]
             if rows:
