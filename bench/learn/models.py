@@ -12,7 +12,7 @@ import numpy as np
 import torch
 
 from baselines.e2c import E2C
-from bench.domains.base import Domain
+from bench.domains.base import Domain, domain_of
 from bench.planning.policies import LatentMPCPolicy, OracleMPCPolicy, Policy, RandomPolicy
 from bench.registry import Registry
 from rce.latent import LatentModel
@@ -58,6 +58,14 @@ MODELS.add("rce", "learned")(ModelEntry(_build_rce, LatentMPCPolicy))
 MODELS.add("e2c", "learned")(ModelEntry(_build_e2c, LatentMPCPolicy))
 MODELS.add("oracle", "reference", "upper_bound")(ModelEntry(None, OracleMPCPolicy))
 MODELS.add("random", "reference", "lower_bound")(ModelEntry(None, RandomPolicy))
+
+
+def build_parts(cfg, device: torch.device) -> tuple[ModelEntry, Domain, LatentModel | None]:
+    """A run's model entry, domain and untrained model from its config: the one way a run is
+    built, when it starts (bench.runs.runner) and when it is read back (bench.runs.replay)."""
+    entry = MODELS.get(cfg.model.name)
+    domain = domain_of(cfg)
+    return entry, domain, build_model(cfg, domain, device)
 
 
 def build_model(cfg, domain: Domain, device: torch.device) -> LatentModel | None:

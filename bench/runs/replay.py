@@ -15,9 +15,8 @@ import torch
 
 from bench.runs import rundirs
 from bench.config import InputError, derived_sizes
-from bench.domains import domain_of
 from bench.domains.base import Domain
-from bench.learn.models import MODELS, build_model
+from bench.learn.models import MODELS, build_parts
 from bench.metrics.latent_maps import map_cell
 from bench.runs.recording import record_run
 
@@ -56,9 +55,7 @@ def load_run(path: Path, device: str | torch.device = "cpu") -> LoadedRun:
                          f"directory is results/runs/<profile>/<env>/<model>/noise=<level>/seed=<s>/")
     try:
         cfg = rundirs.load_config(path)
-        entry = MODELS.get(cfg.model.name)
-        domain = domain_of(cfg)
-        model = build_model(cfg, domain, torch.device(device))
+        entry, domain, model = build_parts(cfg, torch.device(device))
     except (OmegaConfBaseException, ValueError, KeyError, OSError) as err:
         raise RunFolderError(f"cannot rebuild the run in {str(path)!r} from its config.yaml: "
                          f"{err}") from None

@@ -23,14 +23,14 @@ from tqdm.auto import tqdm
 
 from bench.config import derived_sizes, validate
 from bench.domains.data import load_or_generate
-from bench.domains import build_domain, domain_of
+from bench.domains import build_domain
 from bench.metrics import catalog
 from bench.learn.eigenmap import eigenmap, fit_encoder_to
 from bench.planning.episodes import plan_episode
 from bench.hardware import HardwareError, resolve_device, resolve_precision
 from bench.metrics.evaluate import latent_means, linear_r2, planning_inputs, prediction_losses
 from bench.io import check_writable
-from bench.learn.models import MODELS, build_model
+from bench.learn.models import MODELS, build_parts
 from bench.learn.parallel import train_parallel
 from bench.metrics.latent_maps import map_cell
 from bench.runs.recording import ArtifactsFailed, record_run
@@ -240,14 +240,13 @@ def _begin(cfg) -> _Run | dict:
     torch.set_num_threads(cfg.threads or os.cpu_count() or 1)
     torch.manual_seed(cfg.seed)
     sizes = derived_sizes(cfg)
-    domain = domain_of(cfg)
+    entry, domain, model = build_parts(cfg, device)   # raises on bad model.params: before any write
     metrics: dict = {"model": cfg.model.name, "env": cfg.env.name, "noise": float(cfg.noise),
                      "seed": int(cfg.seed), "profile": cfg.profile.name, "status": "ok",
                      "reason": None, "rules": domain.rules(), **{k: None for k in catalog.names(recorded=True)},
                      "train_seconds": 0.0, "plan_seconds": 0.0, "data_seconds": 0.0,
                      "versions": versions(), "sizes": sizes.__dict__, "precision": cfg.precision,
                      "parallel_seeds": int(cfg.train.parallel_seeds) if entry.learned else 1}
-    model = build_model(cfg, domain, device)   # raises on bad model.params: before any write
     stage = stage_dir(final)
     resume = _resume_state(stage, cfg)
     if resume is None and stage.exists():
