@@ -93,7 +93,7 @@ def test_the_environment_is_the_lock():
 
 
 def test_runs_record_the_versions_of_everything_that_can_change_their_numbers():
-    from bench.runs.rundirs import versions
+    from bench.runs.provenance import versions
 
     out = versions()
     for name in ("torch", "numpy", "mujoco", "dm-control", "hydra-core", "rerun-sdk", "pandas",
@@ -109,7 +109,7 @@ def test_the_cpu_model_is_read_from_cpuinfo_else_from_platform(tmp_path):
     import platform
 
     from bench.hardware import cpu_flags
-    from bench.runs.rundirs import cpu_model
+    from bench.runs.provenance import cpu_model
 
     info = tmp_path / "cpuinfo"
     info.write_text("processor\t: 0\nvendor_id\t: AuthenticAMD\nmodel name\t: AMD EPYC 7B12\n"

@@ -80,7 +80,7 @@ def thresholds(seeds: int) -> tuple[int, int]:
 
 def calibrate(cfg, seeds: int = 20) -> dict:
     from bench.domains import domain_of
-    from bench.runs.rundirs import git_commit
+    from bench.runs.provenance import git_commit
 
     domain = domain_of(cfg, 0.0)
     runs = trajectories(cfg, seeds)

@@ -24,16 +24,13 @@ from __future__ import annotations
 
 import json
 import logging
-import platform
 import re
-import subprocess
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
-from bench.config import REPO_ROOT, noise_label
-from bench.io import (CPUINFO, atomic_write, atomic_write_json, atomic_write_text,
-                      cpuinfo_field)
+from bench.config import noise_label
+from bench.io import atomic_write, atomic_write_json, atomic_write_text
 
 log = logging.getLogger(__name__)
 
@@ -411,54 +408,3 @@ def load_checkpoint(path: str | Path, map_location="cpu") -> dict:
 
 def checkpoint_path(run: str | Path) -> Path:
     return Path(run) / CHECKPOINT
-
-
-# --- versions (metrics.json "versions") -----------------------------------------------------------
-
-# every distribution that can change a run's numbers or its files
-VERSIONED = ("torch", "numpy", "mujoco", "dm-control", "dm-env", "hydra-core", "omegaconf",
-             "rerun-sdk", "pandas", "scipy", "gymnasium", "matplotlib", "rce-bench")
-LOCK_FILE = REPO_ROOT / "requirements.lock"
-
-
-def lock_hash(path: Path = LOCK_FILE) -> str:
-    """sha256 of the lock file the install came from ("" where the checkout has none)."""
-    import hashlib
-
-    try:
-        return hashlib.sha256(path.read_bytes()).hexdigest()
-    except OSError:
-        return ""
-
-
-def versions() -> dict[str, str]:
-    """Python, each VERSIONED distribution as installed ("not installed" where absent), the
-    lock file's hash, the checkout's git commit and the CPU's model name."""
-    from importlib.metadata import PackageNotFoundError, version
-
-    out = {"python": platform.python_version()}
-    for name in VERSIONED:
-        try:
-            out[name] = version(name)
-        except PackageNotFoundError:
-            out[name] = "not installed"
-    out["requirements_lock_sha256"] = lock_hash()
-    out["git"] = git_commit()
-    out["cpu"] = cpu_model()
-    return out
-
-
-def cpu_model(cpuinfo: Path = CPUINFO) -> str:
-    """The CPU's model name (Linux's /proc/cpuinfo), else what platform says: floating-point
-    results and speeds differ between CPUs (the machine is not the same from one session to the
-    next), so each run and benchmark names it."""
-    return cpuinfo_field("model name", cpuinfo) or platform.processor() or platform.machine()
-
-
-def git_commit() -> str:
-    """The checkout's short commit ("" outside a git checkout)."""
-    try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
-                              text=True, cwd=Path(__file__).parent, timeout=5).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        return ""

@@ -33,11 +33,12 @@ from bench.io import check_writable
 from bench.learn.models import MODELS, build_parts
 from bench.learn.parallel import train_parallel
 from bench.metrics.latent_maps import map_cell
+from bench.runs.provenance import versions
 from bench.runs.recording import ArtifactsFailed, record_run
 from bench.runs.rundirs import (MAP_CELL, CheckpointError, cache_dir, checkpoint_path, differences,
                            existing_run_of, group_checkpoint, has_config, identity,
                            load_checkpoint, load_config, read_metrics, run_dir, save_checkpoint,
-                           stage_dir, versions, write_config, write_map_cell, write_metrics,
+                           stage_dir, write_config, write_map_cell, write_metrics,
                            write_train_log)
 from bench.runs.stages import stage
 from bench.learn.train import BlurCurriculum, TrainingDiverged, history_csv, train
