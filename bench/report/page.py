@@ -24,7 +24,6 @@ from bench.runs import rundirs
 from bench.report import tables
 from bench.io import atomic_write, atomic_write_text
 
-TABLES = {"planar": "table1", "pendulum": "table2", "cartpole": "table3", "arm": "table4"}
 CLAIM_P = 0.05
 
 
@@ -179,7 +178,9 @@ def report(results_dir: str | Path, profile: str | None = None, out: str | Path 
              "Σ is the process-noise level (the paper's column); cells are mean ± std over the seeds;",
              "success is the share of the planning episodes that reached the goal region and stayed.", ""]
     verdicts = []
-    for env, name in TABLES.items():
+    from bench.domains import table_domains, table_of
+
+    for env, name in ((env, table_of(env)) for env in table_domains()):
         if frame[(frame["env"] == env) & (frame["profile"] == profile)].empty:
             continue
         spec = _spec(name, profile)
