@@ -150,3 +150,21 @@ def test_eigenmap_targets_are_scored_against_the_state_per_graph(tmp_path):
     for bad in ("knn", "knn:0", "ring:3"):
         with pytest.raises(ValueError, match="give overlap or knn:K"):
             eigenmap_r2(run, [bad], out=io.StringIO())
+
+
+def test_the_replan_summary_gives_each_later_groups_welch_p_against_the_first():
+    from scipy.stats import ttest_ind
+
+    from bench.tools.diagnose import replan_summary
+
+    def runs(identity, rates):
+        return [{"identity": {"data": identity}, "label": "planar rce noise 0", "success": r,
+                 "plan_loss": 100.0, "time_in_goal": r / 2, "episodes": 20,
+                 "episodes_succeeded": round(20 * r)} for r in rates]
+
+    a, b, c = [0.0, 0.05, 0.0, 0.1], [0.5, 0.9, 0.7, 1.0], [0.0, 0.0]
+    lines = replan_summary(runs("uniform", a) + runs("valid", b) + runs("single", c[:1]))
+    assert "Welch p" not in lines[0]                      # the first group is the reference
+    p = ttest_ind(b, a, equal_var=False).pvalue
+    assert lines[1].endswith(f"; success Welch p vs the first group {p:.3g}") and p < 0.01
+    assert lines[2].endswith("; success Welch p vs the first group -")   # one run: no test

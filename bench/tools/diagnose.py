@@ -290,16 +290,19 @@ def _label(cfg) -> str:
 def replan_summary(results: list[dict]) -> list[str]:
     """One line per group of replanned runs, the runs that differ only in their seed (their
     identity without the seed): episodes that succeed out of all (pooled), and the mean ± std
-    over the runs of their success rate and planning loss. Each group is named by its label
-    and, where groups share a label, by the settings in which the groups differ."""
+    over the runs of their success rate and planning loss; from the second group on, the Welch p
+    of its runs' success rates against the first group's (bench.report.tables.welch_p: two-sided,
+    unequal variances; "-" below 2 runs a side or without variance). Each group is named by its
+    label and, where groups share a label, by the settings in which the groups differ."""
     import json
 
+    from bench.report.tables import welch_p
     from bench.runs import rundirs
     groups: dict[str, list[dict]] = {}
     for r in results:
         groups.setdefault(json.dumps(r["identity"], sort_keys=True, default=str), []).append(r)
     flats = {key: rundirs.flatten(rs[0]["identity"]) for key, rs in groups.items()}
-    lines = []
+    lines, first = [], None
     for key, rs in groups.items():
         label, flat = rs[0]["label"], flats[key]
         twins = [flats[k] for k, g in groups.items() if g[0]["label"] == label]
@@ -309,10 +312,17 @@ def replan_summary(results: list[dict]) -> list[str]:
         rate, loss, tig = (np.array([r.get(k, np.nan) for r in rs])
                            for k in ("success", "plan_loss", "time_in_goal"))
         spread = lambda a: f" ± {np.std(a, ddof=1):.2g}" if len(a) > 1 else ""  # noqa: E731
-        lines.append(f"{label}: {sum(r['episodes_succeeded'] for r in rs)}/"
-                     f"{sum(r['episodes'] for r in rs)} episodes succeed over {len(rs)} run(s); "
-                     f"success per run {rate.mean():.2f}{spread(rate)}, planning loss "
-                     f"{loss.mean():.4g}{spread(loss)}, time in goal {tig.mean():.2f}{spread(tig)}")
+        line = (f"{label}: {sum(r['episodes_succeeded'] for r in rs)}/"
+                f"{sum(r['episodes'] for r in rs)} episodes succeed over {len(rs)} run(s); "
+                f"success per run {rate.mean():.2f}{spread(rate)}, planning loss "
+                f"{loss.mean():.4g}{spread(loss)}, time in goal {tig.mean():.2f}{spread(tig)}")
+        if first is None:
+            first = rate
+        else:
+            p = welch_p(rate, first)
+            line += f"; success Welch p vs the first group {p:.3g}" if np.isfinite(p) else \
+                "; success Welch p vs the first group -"
+        lines.append(line)
     return lines
 
 
