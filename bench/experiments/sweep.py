@@ -24,6 +24,7 @@ from typing import TextIO
 
 from bench.config import CONF_DIR, noise_label
 from bench.runs import rundirs
+from bench.runs.rundirs import RunKey
 # Rough seconds per learned run: each domain's run_seconds and bf16_speedup (bench/domains/), used
 # for a (profile, env, model) until runs of that profile and env have finished here (their
 # measured train + plan + data seconds then replace these).
@@ -47,25 +48,6 @@ STARTUP_SECONDS = 10.0   # a sweep's workers importing torch and mujoco (2-core 
 # at 2 jobs, took 103 s where the estimate from their own seconds was 23 (measured when the
 # frictions issue was filed): ~5.5 s a run
 RUN_OVERHEAD_SECONDS = 5.5
-
-
-@dataclass(frozen=True)
-class RunKey:
-    """One run of a grid: where it lives is fixed by these four and the sweep's profile
-    (bench.runs.rundirs.run_path)."""
-    env: str
-    model: str
-    noise: float
-    seed: int
-
-    def path(self, results_dir: str | Path, profile: str) -> Path:
-        """Where the run is written."""
-        return rundirs.run_path(results_dir, profile, self.env, self.model, self.noise, self.seed)
-
-    def existing(self, results_dir: str | Path, profile: str) -> Path:
-        """Where the run is read: its path, or its folder in the layout before the profile level."""
-        return rundirs.existing_run(results_dir, profile, self.env, self.model, self.noise,
-                                    self.seed)
 
 
 @dataclass

@@ -42,6 +42,24 @@ _NOISE, _SEED = re.compile(r"noise=(.+)"), re.compile(r"seed=(\d+)")
 
 
 @dataclass(frozen=True)
+class RunKey:
+    """A run's identity in a results folder beside its profile (a sweep's grid is made of these):
+    where it is written and where it is read, both from run_path's layout."""
+    env: str
+    model: str
+    noise: float
+    seed: int
+
+    def path(self, results_dir: str | Path, profile: str) -> Path:
+        """Where the run is written."""
+        return run_path(results_dir, profile, self.env, self.model, self.noise, self.seed)
+
+    def existing(self, results_dir: str | Path, profile: str) -> Path:
+        """Where the run is read: its path, or its folder in the layout before the profile level."""
+        return existing_run(results_dir, profile, self.env, self.model, self.noise, self.seed)
+
+
+@dataclass(frozen=True)
 class RunFolder:
     """A run's folder and what its path says (a LEGACY path has no profile: None, or the one
     its metrics.json names, as run_folders fills it in)."""
