@@ -140,7 +140,7 @@ def plot_learning_curves(results_dir: Path, spec, path: Path) -> Path | None:
             if m != model:
                 continue
             length = min(len(c) for c in runs)
-            ax.plot(np.mean([c[:length] for c in runs], 0), label=f"noise {noise:g} ({len(runs)} seeds)")
+            ax.plot(np.mean([c[:length] for c in runs], 0), label=f"noise {noise:g} ({len(runs)} seed{'' if len(runs) == 1 else 's'})")
         ax.set(title=tables.MODEL_LABELS[model], xlabel="epoch", ylabel="training loss")
         ax.set_yscale("log")
         ax.legend(fontsize=7)
