@@ -477,11 +477,7 @@ def cmd_chaos(args: list[str]) -> int:
 def cmd_gpu_check(args: list[str]) -> int:
     """rce-bench gpu-check [device=cuda] ... (make gpu-check; bench/tools/gpu_check.py)."""
     from bench.tools import gpu_check
-    try:
-        opts = gpu_check.parse(args)
-    except gpu_check.GpuCheckError as err:
-        raise UsageError(str(err)) from None
-    return gpu_check.check(opts)
+    return gpu_check.check(gpu_check.parse(args))   # GpuCheckError: an InputError, exit 2
 
 
 COMMANDS = {"run": cmd_run, "sweep": cmd_sweep, "table": cmd_table, "figure3": cmd_figure,

@@ -28,6 +28,7 @@ class Metric:
     short: str | None = None       # its label in `rce-bench compare`; None: not compared
     recorded: bool = True          # a key of metrics.json; False: derived from the record
     several: bool = False          # shown only where runs planned several episodes
+    one_per_run: bool = False      # a rate of one episode per run, whatever plan.episodes was
     title_several: str | None = None   # its title where runs planned several episodes
 
     def __post_init__(self):
@@ -52,7 +53,7 @@ CATALOG: list[Metric] = [
            short="planning loss"),
     # the first episode's success: one per seed, as the paper's cells (derived from the record)
     Metric("success_first", "Success, 1st episode", kind="rate", table="paper", paper="success",
-           recorded=False, several=True),
+           recorded=False, several=True, one_per_run=True),
     Metric("success", "Success rate", kind="rate", table="paper", paper="success",
            short="success %", title_several="Success, all episodes"),
     Metric("time_in_goal", "% time in goal", kind="fraction", table="goal"),

@@ -67,8 +67,6 @@ def first_episode_success(m: dict) -> float | None:
     return float(per_episode[0]) if per_episode else m.get("success")
 
 
-ONE_EPISODE = ("success_first",)   # rates of one episode per run, whatever plan.episodes was
-
 _DERIVED = {"episodes": episode_count, "success_first": first_episode_success}
 
 
@@ -78,12 +76,13 @@ def tidy_metrics() -> tuple[str, ...]:
     return catalog.names() + BOOKKEEPING
 
 
-def _percent(metric: str) -> bool:
-    return metric in catalog.names() and catalog.get(metric).percent
-
-
 def _rate(metric: str) -> bool:
-    return metric in catalog.names(kind="rate")
+    return catalog.get(metric).kind == "rate"
+
+
+def _with_several(metrics: tuple[str, ...]) -> bool:
+    """Whether these columns are the several-episode layout (they hold a several-only metric)."""
+    return any(catalog.get(m).several for m in metrics)
 
 
 def collect(results_dir: str | Path) -> pd.DataFrame:
@@ -262,10 +261,10 @@ def _cells(wide: pd.DataFrame, metric: str) -> tuple[np.ndarray, dict]:
     the seeds, 95% interval (a rate: binomial_ci(k, n); else bootstrap_ci of the seeds' values)."""
     finite = np.isfinite(wide[metric].to_numpy(float))
     per_seed = wide[metric].to_numpy(float)[finite]
-    scaled = per_seed * (100.0 if _percent(metric) else 1.0)
+    scaled = per_seed * (100.0 if catalog.get(metric).percent else 1.0)
     std = float(scaled.std(ddof=1)) if len(scaled) > 1 else math.nan
     if _rate(metric):
-        episodes = (np.ones(len(per_seed)) if metric in ONE_EPISODE
+        episodes = (np.ones(len(per_seed)) if catalog.get(metric).one_per_run
                     else wide["episodes"].to_numpy(float)[finite])
         k, n = int(np.rint(per_seed * episodes).sum()), int(episodes.sum())
         low, high = binomial_ci(k, n)
@@ -354,7 +353,7 @@ def _with_paper(metric: str, paper: bool, metrics: tuple[str, ...]) -> bool:
     (not the planning loss: docs/design.md, Planning cost), and not beside a rate over several
     episodes (the paper's is one episode per seed: it sits beside success_first)."""
     m = catalog.get(metric)
-    beside_several = m.title_several is not None and any(catalog.get(x).several for x in metrics)
+    beside_several = m.title_several is not None and _with_several(metrics)
     return paper and m.paper is not None and m.comparable and not beside_several
 
 
@@ -376,8 +375,7 @@ def goal_metrics() -> tuple[str, ...]:
 
 def title(metric: str, metrics: tuple[str, ...]) -> str:
     m = catalog.get(metric)
-    several = any(catalog.get(x).several for x in metrics)
-    return m.title_several if several and m.title_several else m.title
+    return m.title_several if _with_several(metrics) and m.title_several else m.title
 
 
 def _seeds(row) -> str:

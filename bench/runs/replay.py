@@ -145,6 +145,6 @@ def record_from_checkpoint(path: Path) -> tuple[dict, object]:
     files = record_run(run.path, cfg=run.cfg, domain=run.domain, model=run.model,
                        test_set=held_out, episode=episode, trace=trace,
                        history=read_history(run.path))
-    if run.model is not None and rundirs.read_map_cell(run.path) is None:
+    if run.model is not None and not rundirs.has_map_cell(run.path):
         rundirs.write_map_cell(run.path, map_cell(run.model, run.domain))   # Figure 3's cell
     return files, episode

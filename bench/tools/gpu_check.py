@@ -27,9 +27,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from omegaconf import OmegaConf
-
-from bench.config import CONF_DIR, InputError
+from bench.config import InputError, compose
 from bench.domains import table_domains, table_of
 
 ENVS = table_domains()   # the domains of the paper's tables, in table order
@@ -93,8 +91,7 @@ def _throughput(run: dict, env: str, device: str, peak_gflops: float) -> dict:
     samples_per_s = n * epochs / max(m["train_seconds"], 1e-9)
     flops = bench_flops_per_sample(env, "rce", 32, torch.device(device))
     table = table_of(env)
-    levels = len(str(OmegaConf.load(CONF_DIR / "experiment" / f"{table}.yaml").experiment.noise)
-                 .split(","))
+    levels = len(str(compose([f"experiment={table}"]).experiment.noise).split(","))
     full_n = run["paper_n_train"]
     per_run = full_n * PAPER_EPOCHS / samples_per_s + float(m.get("plan_seconds") or 0.0) * run["plan_scale"]
     runs = COMPARED * levels * PAPER_SEEDS
