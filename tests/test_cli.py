@@ -61,6 +61,15 @@ def test_the_rollout_term_trains_on_longer_samples_when_asked(tmp_path):
     assert "rollout_nll" in (run / "train_log.csv").read_text().splitlines()[0].split(",")
     metas = [json.loads(m.read_text())["key"] for m in (tmp_path / "cache").rglob("train-*.json")]
     assert [m.get("steps") for m in metas] == [3]
+    # read back (diagnose --eigenmap, planar-maps), the run's training set is the 3-step one it
+    # trained on, from the same cache entry, not a pair set made again
+    from bench.runs.run import Run
+    from bench.runs.rundirs import RunKey
+    back = Run.from_folder(run)
+    assert back.key == RunKey("planar", "rce", 0.0, 0)
+    train = back.dataset("train")
+    assert len(list((tmp_path / "cache").rglob("train-*.npz"))) == 1
+    assert len(train) == back.sizes.n_train and train.steps == 3
 
 
 @pytest.mark.parametrize("args, needle", [

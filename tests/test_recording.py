@@ -25,7 +25,7 @@ from bench.metrics.latent_maps import PROBE_STEPS, Projection, map_cell, map_col
 from bench.runs.recording import (IMAGE_STRIP, LATENT_MAP_FILE, PNG_DPI, PNG_INCHES, RECORDING_FILE,
                                   record_run, rerun_command, rerun_env)
 from bench.cli import cmd_record, cmd_view
-from bench.runs.replay import load_run
+from bench.runs.run import Run
 
 SMOKE = ["model=rce", "env=planar", "profile=smoke"]
 HISTORY = [{"epoch": 0, "loss": 3.0, "bce_next": 2.0, "nll_z": 1.0, "seconds": 0.1},
@@ -218,7 +218,7 @@ def test_figure3_draws_the_runs_that_exist_and_marks_the_rest_missing(finished_r
 
 def test_a_finished_learned_run_keeps_its_figure3_cell_as_its_checkpoint_gives_it(finished_run):
     cell = rundirs.read_map_cell(finished_run)
-    run = load_run(finished_run)
+    run = Run.from_folder(finished_run)
     again = map_cell(run.model, run.domain)
     n = len(map_states(run.domain))
     assert cell["latents"].shape == (n, run.model.n_z) and cell["colors"].shape == (n, 3)
@@ -292,7 +292,7 @@ def test_the_planners_generator_is_saved_with_the_run_and_old_checkpoints_replay
     draws lead to, which is how a checkpoint made before (without it) is still replayed."""
     from bench.runs.replay import planning_generator
 
-    run = load_run(finished_run)
+    run = Run.from_folder(finished_run)
     assert "plan_generator" in run.checkpoint
     saved = planning_generator(run).get_state()
     del run.checkpoint["plan_generator"]                 # a checkpoint of before 2026-12-18

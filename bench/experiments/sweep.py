@@ -222,7 +222,7 @@ def run_plan_line(cfg) -> str:
     the same per-run figures as a sweep's estimate (measured runs of this profile, else rough)."""
     from bench.config import derived_sizes
 
-    key = RunKey(str(cfg.env.name), str(cfg.model.name), float(cfg.noise), int(cfg.seed))
+    key = RunKey.of(cfg)
     seconds = per_run_seconds(cfg, [key])[0][key.model]
     sizes = derived_sizes(cfg)
     threads = int(cfg.threads) or os.cpu_count() or 1

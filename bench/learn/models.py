@@ -62,7 +62,7 @@ MODELS.add("random", "reference", "lower_bound")(ModelEntry(None, RandomPolicy))
 
 def build_parts(cfg, device: torch.device) -> tuple[ModelEntry, Domain, LatentModel | None]:
     """A run's model entry, domain and untrained model from its config: the one way a run is
-    built, when it starts (bench.runs.runner) and when it is read back (bench.runs.replay)."""
+    built (bench.runs.run.Run.from_config), when it starts and when it is read back."""
     entry = MODELS.get(cfg.model.name)
     domain = domain_of(cfg)
     return entry, domain, build_model(cfg, domain, device)

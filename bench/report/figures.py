@@ -57,9 +57,9 @@ def run_map_cell(run_dir: Path) -> dict[str, np.ndarray]:
     if cell is not None:
         return cell
     from bench.metrics.latent_maps import map_cell
-    from bench.runs.replay import load_run
+    from bench.runs.run import Run
 
-    run = load_run(run_dir)
+    run = Run.from_folder(run_dir)
     log.info("figure3: %s has no %s; encoded it from the checkpoint (`rce-bench record %s` keeps "
              "it)", run_dir, rundirs.MAP_CELL, run_dir)
     return map_cell(run.model, run.domain)

@@ -58,19 +58,26 @@ class RunKey:
         """Where the run is read: its path, or its folder in the layout before the profile level."""
         return existing_run(results_dir, profile, self.env, self.model, self.noise, self.seed)
 
+    @classmethod
+    def of(cls, cfg) -> "RunKey":
+        """A run config's key."""
+        return cls(str(cfg.env.name), str(cfg.model.name), float(cfg.noise), int(cfg.seed))
+
 
 @dataclass(frozen=True)
 class RunFolder:
-    """A run's folder and what its path says (a LEGACY path has no profile: None, or the one
-    its metrics.json names, as run_folders fills it in)."""
+    """A run's folder and what its path says: the results folder, the profile (a LEGACY path has
+    none: None, or the one its metrics.json names, as run_folders fills it in) and the run's key."""
     path: Path
     results_dir: Path
     profile: str | None
-    env: str
-    model: str
-    noise: float
-    seed: int
+    key: RunKey
     legacy: bool = False
+
+    env = property(lambda self: self.key.env)
+    model = property(lambda self: self.key.model)
+    noise = property(lambda self: self.key.noise)
+    seed = property(lambda self: self.key.seed)
 
 
 def run_path(results_dir: str | Path, profile: str, env: str, model: str, noise: float,
@@ -138,11 +145,11 @@ def parse(path: str | Path) -> RunFolder | None:
     except ValueError:
         return None
     if parts[-5] == "runs":                            # runs/<env>/<model>/noise/seed
-        return RunFolder(path, path.parents[4], None, parts[-4], parts[-3], level,
-                         int(seed.group(1)), legacy=True)
+        return RunFolder(path, path.parents[4], None,
+                         RunKey(parts[-4], parts[-3], level, int(seed.group(1))), legacy=True)
     if len(parts) >= 6 and parts[-6] == "runs":        # runs/<profile>/<env>/<model>/noise/seed
-        return RunFolder(path, path.parents[5], parts[-5], parts[-4], parts[-3], level,
-                         int(seed.group(1)))
+        return RunFolder(path, path.parents[5], parts[-5],
+                         RunKey(parts[-4], parts[-3], level, int(seed.group(1))))
     return None
 
 
@@ -173,10 +180,9 @@ def run_folders(results_dir: str | Path, *, env: str | None = None, model: str |
                 stored = (read_metrics(folder.path) or {}).get("profile")
                 if stored is None or (profile is not None and stored != profile):
                     continue
-                folder = RunFolder(folder.path, folder.results_dir, stored, folder.env,
-                                   folder.model, folder.noise, folder.seed, legacy=True)
-            found.setdefault((folder.profile, folder.env, folder.model, folder.noise,
-                              folder.seed), folder)
+                folder = RunFolder(folder.path, folder.results_dir, stored, folder.key,
+                                   legacy=True)
+            found.setdefault((folder.profile, folder.key), folder)
     return sorted(found.values(), key=lambda f: (f.profile, f.env, f.model, f.noise, f.seed))
 
 

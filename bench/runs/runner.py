@@ -21,8 +21,7 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
-from bench.config import derived_sizes, validate
-from bench.domains.data import load_or_generate
+from bench.config import validate
 from bench.domains import build_domain
 from bench.metrics import catalog
 from bench.learn.eigenmap import eigenmap, fit_encoder_to
@@ -30,12 +29,13 @@ from bench.planning.episodes import plan_episode
 from bench.hardware import HardwareError, resolve_device, resolve_precision
 from bench.metrics.evaluate import latent_means, linear_r2, planning_inputs, prediction_losses
 from bench.io import check_writable
-from bench.learn.models import MODELS, build_parts
+from bench.learn.models import MODELS
 from bench.learn.parallel import train_parallel
 from bench.metrics.latent_maps import map_cell
 from bench.runs.provenance import versions
 from bench.runs.recording import ArtifactsFailed, record_run
-from bench.runs.rundirs import (MAP_CELL, CheckpointError, cache_dir, checkpoint_path, differences,
+from bench.runs.run import Run
+from bench.runs.rundirs import (MAP_CELL, CheckpointError, checkpoint_path, differences,
                            existing_run_of, group_checkpoint, has_config, identity,
                            load_checkpoint, load_config, read_metrics, run_dir, save_checkpoint,
                            stage_dir, write_config, write_map_cell, write_metrics,
@@ -61,18 +61,12 @@ def preflight(cfg) -> Path:
 
 
 @dataclass
-class _Run:
-    """One run being built in its stage folder `<run dir>.partial/`."""
-    cfg: Any
-    final: Path
-    stage: Path
-    domain: Any
-    entry: Any
-    model: Any
-    generator: torch.Generator
-    device: torch.device
-    sizes: Any
-    metrics: dict
+class _Build(Run):
+    """A run being made: built in its stage folder `<run dir>.partial/`, renamed to its path when
+    complete; its metrics filled in as it goes, its planner's generator drawn from by training."""
+    stage: Path | None = None
+    generator: torch.Generator | None = None
+    metrics: dict = field(default_factory=dict)
     resume: dict | None = None
     history: list = field(default_factory=list)
     test_set: Any = None
@@ -113,7 +107,7 @@ def execute(cfg) -> dict:
         return _finish(run)
 
 
-def _evaluate_and_plan(run: _Run, result) -> None:
+def _evaluate_and_plan(run: _Build, result) -> None:
     """What follows training, in the sequential and the parallel-seeds path alike. result:
     train's result, the TrainingDiverged that stopped it (the run is recorded as failed, not
     planned), or None for a planner that learns nothing (planned only)."""
@@ -159,12 +153,12 @@ def execute_seeds(cfg) -> list[dict]:
     return runs
 
 
-def _execute_group(runs: list, todo: list[_Run]) -> list[dict]:
+def _execute_group(runs: list, todo: list[_Build]) -> list[dict]:
     """The unfinished seeds of a parallel group: trained together, then each finished."""
     with stage("train", todo[0].stage):
         seeds = _seeds(todo)
         # beside the seeds' run folders, not in a stage: a stage holds one run's files
-        ckpt = group_checkpoint(todo[0].final, seeds)
+        ckpt = group_checkpoint(todo[0].path, seeds)
         resume = _group_resume(ckpt, todo)
         datasets = [_load_data(r) for r in todo]
         if resume is None:
@@ -191,11 +185,11 @@ def with_seed(cfg, seed: int):
     return out
 
 
-def _seeds(runs: list[_Run]) -> list[int]:
+def _seeds(runs: list[_Build]) -> list[int]:
     return [int(r.cfg.seed) for r in runs]
 
 
-def _group_resume(ckpt: Path, todo: list[_Run]) -> dict | None:
+def _group_resume(ckpt: Path, todo: list[_Build]) -> dict | None:
     """A killed group's stacked training state, if it holds exactly these unfinished seeds."""
     if not ckpt.exists():
         return None
@@ -212,7 +206,7 @@ def _group_resume(ckpt: Path, todo: list[_Run]) -> dict | None:
     return state
 
 
-def _begin(cfg) -> _Run | dict:
+def _begin(cfg) -> _Build | dict:
     """Checks, the skip of a finished run (its metrics), else the run's stage and model."""
     final = preflight(cfg)
     entry = MODELS.get(cfg.model.name)
@@ -240,23 +234,22 @@ def _begin(cfg) -> _Run | dict:
             return metrics
     torch.set_num_threads(cfg.threads or os.cpu_count() or 1)
     torch.manual_seed(cfg.seed)
-    sizes = derived_sizes(cfg)
-    entry, domain, model = build_parts(cfg, device)   # raises on bad model.params: before any write
-    metrics: dict = {"model": cfg.model.name, "env": cfg.env.name, "noise": float(cfg.noise),
-                     "seed": int(cfg.seed), "profile": cfg.profile.name, "status": "ok",
-                     "reason": None, "rules": domain.rules(), **{k: None for k in catalog.names(recorded=True)},
-                     "train_seconds": 0.0, "plan_seconds": 0.0, "data_seconds": 0.0,
-                     "versions": versions(), "sizes": sizes.__dict__, "precision": cfg.precision,
-                     "parallel_seeds": int(cfg.train.parallel_seeds) if entry.learned else 1}
-    stage = stage_dir(final)
-    resume = _resume_state(stage, cfg)
-    if resume is None and stage.exists():
-        shutil.rmtree(stage)
-    stage.mkdir(parents=True, exist_ok=True)
-    write_config(stage, cfg)
-    return _Run(cfg=cfg, final=final, stage=stage, domain=domain, entry=entry, model=model,
-                generator=torch.Generator().manual_seed(cfg.seed), device=device, sizes=sizes,
-                metrics=metrics, resume=resume)
+    run = _Build.from_config(cfg, device, path=final)   # raises on bad model.params: before any write
+    run.metrics = {"model": cfg.model.name, "env": cfg.env.name, "noise": float(cfg.noise),
+                   "seed": int(cfg.seed), "profile": cfg.profile.name, "status": "ok",
+                   "reason": None, "rules": run.domain.rules(),
+                   **{k: None for k in catalog.names(recorded=True)},
+                   "train_seconds": 0.0, "plan_seconds": 0.0, "data_seconds": 0.0,
+                   "versions": versions(), "sizes": run.sizes.__dict__, "precision": cfg.precision,
+                   "parallel_seeds": int(cfg.train.parallel_seeds) if entry.learned else 1}
+    run.stage = stage_dir(final)
+    run.resume = _resume_state(run.stage, cfg)
+    if run.resume is None and run.stage.exists():
+        shutil.rmtree(run.stage)
+    run.stage.mkdir(parents=True, exist_ok=True)
+    write_config(run.stage, cfg)
+    run.generator = torch.Generator().manual_seed(cfg.seed)
+    return run
 
 
 def _unavailable(cfg, final: Path, err: HardwareError) -> dict:
@@ -278,18 +271,16 @@ def _unavailable(cfg, final: Path, err: HardwareError) -> dict:
     return metrics
 
 
-def _load_data(run: _Run):
+def _load_data(run: _Build):
     """The run's training set (returned) and held-out set (kept on the run), timed."""
     t0 = time.perf_counter()
-    cache = cache_dir(run.cfg.results_dir)
-    train_set = load_or_generate(run.domain, run.sizes.n_train, run.cfg.seed, "train", cache,
-                                 steps=int(run.cfg.env.rollout_steps))
-    run.test_set = load_or_generate(run.domain, run.sizes.n_test, run.cfg.seed, "test", cache)
+    train_set = run.dataset("train")
+    run.test_set = run.dataset("test")
     run.metrics["data_seconds"] = time.perf_counter() - t0
     return train_set
 
 
-def _eigenmap_start(run: _Run, train_set) -> None:
+def _eigenmap_start(run: _Build, train_set) -> None:
     """env.eigenmap_epochs > 0: the encoder's means fitted to the training data's eigenmap
     before training (bench/learn/eigenmap.py); its own data order, so training's is unchanged."""
     epochs = int(run.cfg.env.eigenmap_epochs)
@@ -305,7 +296,7 @@ def _eigenmap_start(run: _Run, train_set) -> None:
     run.metrics["eigenmap_seconds"] = time.perf_counter() - t0
 
 
-def _evaluate(run: _Run, result) -> None:
+def _evaluate(run: _Build, result) -> None:
     """Held-out losses and latent_r2 of the trained model; its final training state saved."""
     history, metrics, domain, test_set = result.history, run.metrics, run.domain, run.test_set
     run.history = history
@@ -321,20 +312,20 @@ def _evaluate(run: _Run, result) -> None:
                                                  "plan_generator": run.generator.get_state()})
 
 
-def _plan_run(run: _Run) -> None:
+def _plan_run(run: _Build) -> None:
     plan_metrics, run.episode, run.trace = _plan(
         run.cfg, run.domain, run.entry, run.model, run.sizes, run.generator, run.device,
         planning_inputs(run.cfg, run.model, run.test_set, run.device))
     run.metrics.update(plan_metrics)
 
 
-def _diverged(run: _Run, err: TrainingDiverged) -> None:
+def _diverged(run: _Build, err: TrainingDiverged) -> None:
     run.metrics.update(status="failed", reason=str(err), failed_epoch=err.epoch,
                        last_finite_terms=err.last_terms)
     run.history = err.history
 
 
-def _finish(run: _Run) -> dict:
+def _finish(run: _Build) -> dict:
     """Recording, log and metrics into the stage, then the stage renamed to the run's path."""
     if run.cfg.record:
         _record(run)
@@ -342,13 +333,13 @@ def _finish(run: _Run) -> dict:
         _write_map_cell(run)
     write_train_log(run.stage, history_csv(run.history))
     write_metrics(run.stage, run.metrics)
-    if run.final.exists():
-        shutil.rmtree(run.final)
-    os.replace(run.stage, run.final)
+    if run.path.exists():
+        shutil.rmtree(run.path)
+    os.replace(run.stage, run.path)
     return run.metrics
 
 
-def _record(run: _Run) -> None:
+def _record(run: _Build) -> None:
     """The optional files (recording.rrd, latent_map.png): a failure to write them never loses
     the run. Its metrics and checkpoint are still written with status ok; `artifacts_failed`
     names each file and why, and a one-line warning says how to make them again."""
@@ -361,10 +352,10 @@ def _record(run: _Run) -> None:
         run.metrics["artifacts_failed"] = err.failed
         log.warning("rce-bench: warning: %s not written (%s); the run's metrics and checkpoint are "
                     "kept; make them with `rce-bench record %s`", " and ".join(err.failed),
-                    "; ".join(err.failed.values()), run.final)
+                    "; ".join(err.failed.values()), run.path)
 
 
-def _write_map_cell(run: _Run) -> None:
+def _write_map_cell(run: _Build) -> None:
     """map_cell.npz, the run's Figure 3 cell (kept by `archive`, so the figure outlives the
     checkpoint): like the optional files, a failure to write it never loses the run, and
     `rce-bench figure3` makes it again from the checkpoint where it draws this run."""

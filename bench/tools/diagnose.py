@@ -137,13 +137,14 @@ def open_loop(domain, model, starts: np.ndarray, z0: np.ndarray, steps: int,
 def diagnose(run_dir: Path, steps: int = 10, n_starts: int = 200, out=sys.stdout) -> dict:
     from bench.metrics.evaluate import AffineReadout, latent_means
     from bench.metrics.latent_maps import encode_states
-    from bench.runs.replay import load_run, planning_generator, replan, held_out_set
+    from bench.runs.replay import planning_generator, replan
+    from bench.runs.run import Run
 
-    run = load_run(run_dir)
+    run = Run.from_folder(run_dir)
     if run.model is None:
         raise InputError(f"{run_dir}: not a learned model's run (nothing to diagnose)")
     domain, model = run.domain, run.model
-    test = held_out_set(run)
+    test = run.dataset("test")
     z = latent_means(model, test, run.device).double().numpy()
     features = domain.regression_features(test.s.numpy())
     readout = AffineReadout(z, features)
@@ -256,9 +257,10 @@ def replan_with(run_dir: Path, overrides: list[str], out=sys.stdout) -> dict:
     from omegaconf import OmegaConf
 
     from bench.runs import rundirs
-    from bench.runs.replay import load_run, planning_generator, replan
+    from bench.runs.replay import planning_generator, replan
+    from bench.runs.run import Run
 
-    run = load_run(run_dir)
+    run = Run.from_folder(run_dir)
     for item in overrides:
         key, sep, value = item.partition("=")
         if not sep or not any(key == k or (k.endswith(".") and key.startswith(k)) for k in REPLAN_KEYS):
@@ -332,10 +334,10 @@ def eigenmap_r2(run_dir: Path, graphs: list[str], out=sys.stdout) -> dict:
     from bench.config import EIGENMAP_GRAPHS
     from bench.learn.eigenmap import eigenmap
     from bench.metrics.evaluate import AffineReadout
-    from bench.runs.replay import load_run, split_set
+    from bench.runs.run import Run
 
-    run = load_run(run_dir)
-    train = split_set(run, "train")
+    run = Run.from_folder(run_dir)
+    train = run.dataset("train")
     features = run.domain.regression_features(torch.cat([train.s, train.s_next]).numpy())
     result = {}
     for spec in graphs:
@@ -357,12 +359,12 @@ def losses(run_dir: Path, draws: int = 3, out=sys.stdout) -> dict:
     `draws` samples of q(z|x_t) each (mean over the draws): does a model's loss depend on which
     the paper decoded? The samples' generator is seeded by the run's seed."""
     from bench.metrics.evaluate import prediction_losses
-    from bench.runs.replay import held_out_set, load_run
+    from bench.runs.run import Run
 
-    run = load_run(run_dir)
+    run = Run.from_folder(run_dir)
     if run.model is None:
         raise InputError(f"{run_dir}: not a learned model's run (nothing to diagnose)")
-    test = held_out_set(run)
+    test = run.dataset("test")
     mean = prediction_losses(run.model, test, run.device)
     generator = torch.Generator().manual_seed(int(run.cfg.seed))
     drawn = [prediction_losses(run.model, test, run.device, sample=generator) for _ in range(draws)]

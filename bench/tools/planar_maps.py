@@ -58,14 +58,14 @@ def quadrant(s: np.ndarray) -> np.ndarray:
 def _run(run: Path) -> None:
     from bench.metrics.evaluate import latent_means
     from bench.learn.models import MODELS
-    from bench.runs.replay import held_out_set, load_run
+    from bench.runs.run import Run
     from bench.runs.runner import plan_episode
 
-    loaded = load_run(run)
+    loaded = Run.from_folder(run)
     cfg, domain, model, device = loaded.cfg, loaded.domain, loaded.model, loaded.device
     print(run)
     if model is not None:
-        test = held_out_set(loaded)
+        test = loaded.dataset("test")
         z, s = latent_means(model, test, device).double().numpy(), test.s.numpy()
         edges, means, winding = ring_profile(z, s)
         print(f"  latent_r2 per coordinate (row, col): {np.round(per_coordinate_r2(z, s), 3).tolist()}")
