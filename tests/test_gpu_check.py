@@ -4,8 +4,12 @@ import os
 import subprocess
 
 import pytest
+import torch
 
+from bench.hardware import fast_bf16
 from bench.tools import gpu_check
+
+
 def test_bad_options_say_what_is_valid():
     for args, needle in ((["device=tpu"], "valid: cuda, cpu"), (["smoke_envs=maze"], "unknown smoke_envs 'maze'"),
                          (["conv_epochs=0"], "valid: an integer >= 1"), (["n_train=x"], "valid: an integer"),
@@ -23,7 +27,9 @@ def test_make_gpu_check_runs_on_the_cpu(tmp_path):
                          env={**os.environ, "MUJOCO_GL": "egl"},
                          cwd=os.path.dirname(os.path.dirname(__file__)))
     assert out.returncode == 0, out.stdout + out.stderr
-    assert "gpu-check: all runs ok" in out.stdout and "fp32 matmul peak" in out.stdout
+    # the peak is measured in bf16 where this CPU has bf16 units (AMX or AVX512-BF16), else fp32
+    precision = "bf16" if fast_bf16(torch.device("cpu"))[0] else "fp32"
+    assert "gpu-check: all runs ok" in out.stdout and f"{precision} matmul peak" in out.stdout
     report = json.loads((tmp_path / "gpu_check.json").read_text())
     assert report["smoke"] == []
     paper = {r["overrides"][0]: r for r in report["paper"]}
