@@ -101,7 +101,7 @@ def test_runs_record_the_versions_of_everything_that_can_change_their_numbers():
         assert out[name] == version(name), name
     assert out["requirements_lock_sha256"] == hashlib.sha256(
         (ROOT / "requirements.lock").read_bytes()).hexdigest()
-    assert isinstance(out["cpu"], str) and out["cpu"]
+    assert isinstance(out["cpu"], str) and out["cpu"] and isinstance(out["cpu_units"], str)
     json.dumps(out)
 
 
@@ -109,7 +109,7 @@ def test_the_cpu_model_is_read_from_cpuinfo_else_from_platform(tmp_path):
     import platform
 
     from bench.hardware import cpu_flags
-    from bench.runs.provenance import cpu_model
+    from bench.runs.provenance import cpu_model, cpu_units
 
     info = tmp_path / "cpuinfo"
     info.write_text("processor\t: 0\nvendor_id\t: AuthenticAMD\nmodel name\t: AMD EPYC 7B12\n"
@@ -117,6 +117,9 @@ def test_the_cpu_model_is_read_from_cpuinfo_else_from_platform(tmp_path):
     assert cpu_model(info) == "AMD EPYC 7B12"
     info.write_text("model name\t: Intel Xeon\nflags\t\t: fpu avx2 amx_bf16\n")   # the same reader
     assert cpu_model(info) == "Intel Xeon" and cpu_flags(info) == {"fpu", "avx2", "amx_bf16"}
+    assert cpu_units(info) == "avx2, amx_bf16"       # the matmul units, in MATMUL_UNITS' order
+    info.write_text("model name\t: AMD EPYC\nflags\t\t: avx512_bf16 sse avx2 avx512f\n")
+    assert cpu_units(info) == "avx2, avx512f, avx512_bf16"   # one model name, two machines
     assert cpu_flags(tmp_path / "missing") == set()
     info.write_text("processor\t: 0\nmodel name\t: \n")     # no name given: what platform says
     assert cpu_model(info) == (platform.processor() or platform.machine())

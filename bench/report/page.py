@@ -154,13 +154,16 @@ def provenance(results_dir: Path, profile: str) -> list[str]:
     for folder in rundirs.run_folders(results_dir, profile=profile):
         m = rundirs.read_metrics(folder.path) or {}
         v = m.get("versions") or {}
-        for store, key in ((commits, "git"), (locks, "requirements_lock_sha256"), (cpus, "cpu")):
-            name = str(v.get(key) or "not recorded")
+        for store, key in ((commits, "git"), (locks, "requirements_lock_sha256")):
+            name = str(v.get(key) or "not recorded")[:16]
             store[name] = store.get(name, 0) + 1
+        cpu = str(v.get("cpu") or "not recorded") + (f" ({v['cpu_units']})" if v.get("cpu_units") else "")
+        cpus[cpu] = cpus.get(cpu, 0) + 1
         status[m.get("status", "unreadable")] = status.get(m.get("status", "unreadable"), 0) + 1
-    fmt = lambda d: ", ".join(f"{k[:16]} ({n})" for k, n in sorted(d.items(), key=lambda kv: -kv[1]))  # noqa: E731
+    fmt = lambda d: ", ".join(f"{k} ({n})" for k, n in sorted(d.items(), key=lambda kv: -kv[1]))  # noqa: E731
     return [f"- runs: {sum(status.values())} ({fmt(status)})", f"- commits: {fmt(commits)}",
-            f"- requirements.lock sha256: {fmt(locks)}", f"- CPUs: {fmt(cpus)}"]
+            f"- requirements.lock sha256: {fmt(locks)}",
+            f"- CPUs (matmul units where recorded, since 2026-12-20): {fmt(cpus)}"]
 
 
 def report(results_dir: str | Path, profile: str | None = None, out: str | Path | None = None) -> Path:

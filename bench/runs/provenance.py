@@ -9,6 +9,7 @@ import subprocess
 from pathlib import Path
 
 from bench.config import REPO_ROOT
+from bench.hardware import cpu_flags
 from bench.io import CPUINFO, cpuinfo_field
 
 # every distribution that can change a run's numbers or its files
@@ -29,7 +30,7 @@ def lock_hash(path: Path = LOCK_FILE) -> str:
 
 def versions() -> dict[str, str]:
     """Python, each VERSIONED distribution as installed ("not installed" where absent), the
-    lock file's hash, the checkout's git commit and the CPU's model name."""
+    lock file's hash, the checkout's git commit, the CPU's model name and its matmul units."""
     from importlib.metadata import PackageNotFoundError, version
 
     out = {"python": platform.python_version()}
@@ -41,7 +42,19 @@ def versions() -> dict[str, str]:
     out["requirements_lock_sha256"] = lock_hash()
     out["git"] = git_commit()
     out["cpu"] = cpu_model()
+    out["cpu_units"] = cpu_units()
     return out
+
+
+MATMUL_UNITS = ("avx2", "avx512f", "avx512_bf16", "amx_bf16")
+
+
+def cpu_units(cpuinfo: Path = CPUINFO) -> str:
+    """The CPU's vector and matrix units that set its matmul speed and whether bf16 is fast
+    (of MATMUL_UNITS, from its flags; "" where none is known): one model name ("AMD EPYC") covers
+    CPUs with and without AVX512-BF16, which these machines have been on different days."""
+    have = cpu_flags(cpuinfo)
+    return ", ".join(unit for unit in MATMUL_UNITS if unit in have)
 
 
 def cpu_model(cpuinfo: Path = CPUINFO) -> str:

@@ -51,7 +51,7 @@ from pathlib import Path
 
 from bench.domains import DOMAINS, table_domains
 from bench.runs import rundirs
-from bench.runs.provenance import cpu_model
+from bench.runs.provenance import cpu_model, cpu_units
 PARTS = ("peak", "train", "parallel", "plan", "data", "e2e", "compile")
 DEFAULT_PARTS = PARTS[:-1]
 ENVS = table_domains()   # the domains of the paper's tables, in table order
@@ -360,7 +360,7 @@ def run(opts: dict, stream=None) -> dict:
         raise PerfError("device=cuda, but torch sees no CUDA GPU here; valid: device=cpu")
     report = {"host": socket.gethostname(), "date": date.today().isoformat(),
               "device": opts["device"], "threads": threads, "torch": torch.__version__,
-              "cpu": cpu_model(), "cores": os.cpu_count(),
+              "cpu": cpu_model(), "cpu_units": cpu_units(), "cores": os.cpu_count(),
               "options": {k: v for k, v in opts.items()}}
     if device.type == "cuda":
         report["gpu"] = torch.cuda.get_device_name()
