@@ -57,7 +57,7 @@ def replan(run: Run, generator: torch.Generator):
     from bench.planning.episodes import plan_episode
     from bench.metrics.evaluate import planning_inputs
 
-    inputs = planning_inputs(run.cfg, run.model, lambda: run.dataset("test"), run.device)
+    inputs = planning_inputs(run.cfg, run.model, lambda: run.held_out, run.device)
     return plan_episode(run.cfg, run.domain, run.entry, run.model,
                         generator, run.device, **inputs)
 
@@ -65,7 +65,7 @@ def replan(run: Run, generator: torch.Generator):
 def record_from_checkpoint(path: Path) -> tuple[dict, object]:
     """Regenerate a finished run's recording and PNG without training: (files, episode)."""
     run = Run.from_folder(path)
-    held_out = run.dataset("test") if run.model is not None else None
+    held_out = run.held_out
     episode, trace = replan(run, planning_generator(run))
     files = record_run(run.path, cfg=run.cfg, domain=run.domain, model=run.model,
                        test_set=held_out, episode=episode, trace=trace,

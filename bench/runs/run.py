@@ -11,7 +11,7 @@ come from one place, Run.dataset, so a run read back sees the samples it was tra
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -41,6 +41,7 @@ class Run:
     sizes: Sizes
     device: torch.device
     checkpoint: dict | None = None
+    _datasets: dict = field(default_factory=dict, repr=False, compare=False)   # split -> Dataset
 
     @classmethod
     def from_config(cls, cfg, device: torch.device, path: Path | None = None, **fields) -> "Run":
@@ -86,13 +87,23 @@ class Run:
 
     def dataset(self, split: str):
         """The run's train or test split from its results folder's cache (generated and cached
-        when missing): the samples training saw, K-step ones where env.rollout_steps > 1."""
-        from bench.domains.data import load_or_generate
+        when missing), read once per Run: the samples training saw, K-step ones where
+        env.rollout_steps > 1."""
+        if split not in self._datasets:
+            from bench.domains.data import load_or_generate
 
-        train = split == "train"
-        return load_or_generate(self.domain, self.sizes.n_train if train else self.sizes.n_test,
-                                int(self.cfg.seed), split, rundirs.cache_dir(self.results_root),
-                                steps=int(self.cfg.env.rollout_steps) if train else 1)
+            train = split == "train"
+            self._datasets[split] = load_or_generate(
+                self.domain, self.sizes.n_train if train else self.sizes.n_test, int(self.cfg.seed),
+                split, rundirs.cache_dir(self.results_root),
+                steps=int(self.cfg.env.rollout_steps) if train else 1)
+        return self._datasets[split]
+
+    @property
+    def held_out(self):
+        """A learned run's test split (its held-out metrics, the latent maps, a cost that needs
+        latent statistics); None for a planner that learns nothing (no data is made for it)."""
+        return self.dataset("test") if self.entry.learned else None
 
 
 def _read_weights(path: Path, model, device: torch.device) -> dict:

@@ -69,7 +69,6 @@ class _Build(Run):
     metrics: dict = field(default_factory=dict)
     resume: dict | None = None
     history: list = field(default_factory=list)
-    test_set: Any = None
     episode: Any = None
     trace: Any = None
 
@@ -272,10 +271,10 @@ def _unavailable(cfg, final: Path, err: HardwareError) -> dict:
 
 
 def _load_data(run: _Build):
-    """The run's training set (returned) and held-out set (kept on the run), timed."""
+    """The run's training set (returned) and held-out set (read now, kept by Run.dataset), timed."""
     t0 = time.perf_counter()
     train_set = run.dataset("train")
-    run.test_set = run.dataset("test")
+    run.dataset("test")
     run.metrics["data_seconds"] = time.perf_counter() - t0
     return train_set
 
@@ -298,7 +297,7 @@ def _eigenmap_start(run: _Build, train_set) -> None:
 
 def _evaluate(run: _Build, result) -> None:
     """Held-out losses and latent_r2 of the trained model; its final training state saved."""
-    history, metrics, domain, test_set = result.history, run.metrics, run.domain, run.test_set
+    history, metrics, domain, test_set = result.history, run.metrics, run.domain, run.held_out
     run.history = history
     metrics["train_seconds"] = result.seconds
     metrics["train_terms"] = {k: v for k, v in history[-1].items()
@@ -315,7 +314,7 @@ def _evaluate(run: _Build, result) -> None:
 def _plan_run(run: _Build) -> None:
     plan_metrics, run.episode, run.trace = _plan(
         run.cfg, run.domain, run.entry, run.model, run.sizes, run.generator, run.device,
-        planning_inputs(run.cfg, run.model, run.test_set, run.device))
+        planning_inputs(run.cfg, run.model, run.held_out, run.device))
     run.metrics.update(plan_metrics)
 
 
@@ -345,7 +344,7 @@ def _record(run: _Build) -> None:
     names each file and why, and a one-line warning says how to make them again."""
     try:
         run.metrics["files"] = record_run(run.stage, cfg=run.cfg, domain=run.domain,
-                                          model=run.model, test_set=run.test_set,
+                                          model=run.model, test_set=run.held_out,
                                           episode=run.episode, trace=run.trace, history=run.history)
     except ArtifactsFailed as err:
         run.metrics["files"] = err.written

@@ -57,7 +57,6 @@ def quadrant(s: np.ndarray) -> np.ndarray:
 
 def _run(run: Path) -> None:
     from bench.metrics.evaluate import latent_means
-    from bench.learn.models import MODELS
     from bench.runs.run import Run
     from bench.runs.runner import plan_episode
 
@@ -72,7 +71,7 @@ def _run(run: Path) -> None:
         print(f"  correlation of the distances from the centre: {radius_correlation(z, s):.3f}")
         print(f"  latent angle per 30-degree bin of the true angle from {edges[0]:.0f}: "
               f"{np.round(means, 0).tolist()}; winding number {winding}")
-    episode, _ = plan_episode(cfg, domain, MODELS.get(cfg.model.name), model,
+    episode, _ = plan_episode(cfg, domain, loaded.entry, model,
                               torch.Generator().manual_seed(int(cfg.seed)), device)
     states = np.asarray(episode.states)[:, 0]
     print(f"  planning episode, first 8 displacements: {np.round(np.diff(states[:9], axis=0), 1).tolist()}; "
