@@ -127,6 +127,19 @@ def test_replanning_as_run_gives_the_runs_episode_and_other_settings_apply(tmp_p
     assert lines[2].startswith(f"{same['label']} env.eigenmap_neighbours={k} plan.episodes=1: ")
     assert f"planning loss {three['plan_loss']:.4g}" in lines[0]
     assert f"time in goal {three['time_in_goal']:.2f} ± 0" in lines[0]
+    # every re-plan is kept in the run's replans.jsonl, which archive copies with the record
+    stored = rundirs.read_replans(run)
+    assert [e["settings"] for e in stored] == [[], ["env.mpc_horizon=3", "plan.latent_r=1.0"],
+                                               ["plan.episodes=3"]]
+    assert stored[2]["episodes"] == 3 and stored[2]["success"] == three["success"]
+    assert stored[1]["plan_loss"] == other["plan_loss"] and stored[0]["cpu"] and stored[0]["date"]
+    rundirs.archive(tmp_path, tmp_path / "records")
+    record = rundirs.run_path(tmp_path / "records", "smoke", "pendulum", "e2c", 0, 0)
+    assert not (record / rundirs.CHECKPOINT).exists() and rundirs.read_replans(record) == stored
+    from bench.tools.diagnose import stored_replans
+    kept = {r["settings"]: r for r in stored_replans([tmp_path / "records"])}
+    assert set(kept) == {(), ("env.mpc_horizon=3", "plan.latent_r=1.0"), ("plan.episodes=3",)}
+    assert kept[("plan.episodes=3",)]["identity"] == same["identity"]   # the run's own identity
     (alone,) = replan_summary([same, {**same, "plan_loss": same["plan_loss"] + 2}])
     assert alone.startswith(f"{same['label']}: ")   # one group: the label alone
     assert f"planning loss {same['plan_loss'] + 1:.4g}" in alone
@@ -168,3 +181,57 @@ def test_the_replan_summary_gives_each_later_groups_welch_p_against_the_first():
     p = ttest_ind(b, a, equal_var=False).pvalue
     assert lines[1].endswith(f"; success Welch p vs the first group {p:.3g}") and p < 0.01
     assert lines[2].endswith("; success Welch p vs the first group -")   # one run: no test
+
+
+def test_stored_replans_compare_each_setting_with_the_base_on_the_same_runs(tmp_path, capsys):
+    """diagnose --replans: per setting, the paired t-test against the base over the runs
+    re-planned under both (scipy's ttest_rel), beside Welch's p; bad files and options are
+    one-line errors."""
+    import json
+
+    from scipy.stats import ttest_ind, ttest_rel
+
+    from bench.config import compose
+    from bench.runs import rundirs
+    from bench.tools.diagnose import settings_comparison, stored_replans
+
+    base, pcc = [0.1, 0.25, 0.45, 0.7, 0.85], [0.25, 0.35, 0.6, 0.9, 1.0]
+    for seed in range(5):
+        run = rundirs.run_path(tmp_path, "quick", "pendulum", "rce", 0, seed)
+        run.mkdir(parents=True)
+        rundirs.write_config(run, compose(["env=pendulum", "model=rce", f"seed={seed}"]))
+        rundirs.write_metrics(run, {"status": "ok"})
+        for settings, rate in ((["plan.episodes=20"], base[seed]),
+                               (["plan.initial_guesses=6", "plan.episodes=20"], pcc[seed])):
+            if seed == 4 and len(settings) == 2:
+                continue                                  # seed 4 not re-planned under this one
+            rundirs.append_replan(run, {"settings": settings, "success": rate, "plan_loss": 10.0 * seed,
+                                        "time_in_goal": rate / 2, "final_goal_error": 1.0,
+                                        "episodes": 20, "episodes_succeeded": round(20 * rate)})
+    lines = settings_comparison(stored_replans([tmp_path]))
+    assert lines[0] == "pendulum rce noise 0 [quick, fp32]: 5 run(s), seeds 0, 1, 2, 3, 4; base plan.episodes=20"
+    assert lines[1].startswith("  plan.episodes=20: 47/100 episodes succeed over 5 run(s)")
+    paired = ttest_rel(pcc[:4], base[:4]).pvalue
+    welch = ttest_ind(pcc[:4], base[:4], equal_var=False).pvalue
+    assert lines[2].startswith("  plan.episodes=20 plan.initial_guesses=6: 42/80 episodes succeed over 4 run(s)")
+    gain = np.mean(np.subtract(pcc[:4], base[:4]))
+    assert lines[2].endswith(f"; against the base on 4 run(s): success {gain:+.2f}, paired t-test p "
+                             f"{paired:.3g}, Welch p {welch:.3g}") and paired < welch
+    # another base, named in any order; a base no run has is said so
+    other = settings_comparison(stored_replans([tmp_path]), ["plan.episodes=20", "plan.initial_guesses=6"])
+    assert other[0].endswith("base plan.episodes=20 plan.initial_guesses=6")
+    assert other[1].endswith(f"success {-gain:+.2f}, paired t-test p {paired:.3g}, Welch p {welch:.3g}")
+    assert settings_comparison(stored_replans([tmp_path]), ["plan.episodes=5"])[0].endswith(
+        "(no run re-planned so)")
+    assert main(["diagnose", str(tmp_path), "--replans", "--base", "plan.episodes=20"]) == 0
+    assert capsys.readouterr().out.splitlines() == lines
+    # bad input: one line, exit 2
+    for args, needle in (([str(tmp_path / "nothing")], "neither a run folder nor a folder of runs"),
+                         ([str(tmp_path), "--base", "plan.episodes=20"], "--base goes with --replans"),
+                         ([str(tmp_path), "--replans", "--losses"], "without --replan")):
+        assert main(["diagnose", *args] + ([] if "--replans" in args or "--base" in args else ["--replans"])) == 2
+        assert needle in capsys.readouterr().err
+    bad = rundirs.run_path(tmp_path, "quick", "pendulum", "rce", 0, 2) / rundirs.REPLANS
+    bad.write_text(bad.read_text() + json.dumps({"settings": "plan.episodes=20"}) + "\n")
+    assert main(["diagnose", str(tmp_path), "--replans"]) == 2
+    assert "replans.jsonl, line 3: not a re-plan entry" in capsys.readouterr().err

@@ -210,6 +210,20 @@ def welch_p(a: np.ndarray, b: np.ndarray) -> float:
         return float(ttest_ind(a, b, equal_var=False).pvalue)
 
 
+def paired_p(a: np.ndarray, b: np.ndarray) -> float:
+    """Two-sided p-value of the paired t-test of a against b (pairs a[i], b[i]: one model under
+    two settings, say); NaN with < 2 pairs, or where the differences do not vary (all equal:
+    the test is undefined, whatever their size)."""
+    from scipy.stats import ttest_rel
+
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    keep = np.isfinite(a) & np.isfinite(b)
+    d = a[keep] - b[keep]
+    if len(d) < 2 or np.all(d == d[0]):
+        return math.nan
+    return float(ttest_rel(a[keep], b[keep]).pvalue)
+
+
 def bootstrap_ci(values: np.ndarray) -> tuple[float, float]:
     """95% BCa bootstrap interval of the mean of `values` (scipy.stats.bootstrap, 9999 resamples,
     a generator seeded with BOOTSTRAP_SEED per call: the same table on every build). Fewer than 2

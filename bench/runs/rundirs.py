@@ -4,11 +4,12 @@
       cache/<env>/...                                   datasets (bench.domains.data)
       runs/<profile>/<env>/<model>/noise=<n>/seed=<s>/  one finished run (SPEC section 5):
         config.yaml  metrics.json  checkpoint.pt  train_log.csv  map_cell.npz  recording.rrd
-        latent_map.png
+        latent_map.png  replans.jsonl
       runs/<profile>/<env>/<model>/noise=<n>/seed=<s>.partial/   a run being made
       runs/<profile>/<env>/<model>/noise=<n>/seeds=<a>-<b>.group_checkpoint.pt
 
-A run's record (metrics.json, config.yaml, train_log.csv, and a learned run's map_cell.npz) is
+A run's record (metrics.json, config.yaml, train_log.csv, a learned run's map_cell.npz and the
+results of its re-plans, replans.jsonl, where `diagnose --replan` made some) is
 what `archive` keeps in a second folder of the same layout (results/reference/records/,
 committed): tables and Figure 3 rebuild from it alone.
 
@@ -37,6 +38,7 @@ log = logging.getLogger(__name__)
 METRICS, CONFIG, CHECKPOINT, TRAIN_LOG = "metrics.json", "config.yaml", "checkpoint.pt", "train_log.csv"
 MAP_CELL = "map_cell.npz"     # a learned run's Figure 3 cell (bench.metrics.latent_maps.map_cell), some kB
 MAP_CELL_KEYS = ("latents", "colors", "encoded", "predicted")
+REPLANS = "replans.jsonl"       # one line per `diagnose --replan` of the run: settings and result
 PARTIAL = ".partial"
 _NOISE, _SEED = re.compile(r"noise=(.+)"), re.compile(r"seed=(\d+)")
 
@@ -208,7 +210,7 @@ def existing_run_of(cfg) -> Path:
 
 # what a table, a comparison, Figure 3 and a closing note read; metrics.json last, so that a
 # record whose copy was interrupted is not yet a finished run
-RECORD = (CONFIG, TRAIN_LOG, MAP_CELL, METRICS)
+RECORD = (CONFIG, TRAIN_LOG, MAP_CELL, REPLANS, METRICS)
 
 
 @dataclass
@@ -225,7 +227,8 @@ class Archived:
 
 
 def archive(results_dir: str | Path, dest: str | Path) -> Archived:
-    """Each finished run's record (config.yaml, train_log.csv, map_cell.npz, metrics.json; no
+    """Each finished run's record (config.yaml, train_log.csv, map_cell.npz, replans.jsonl,
+    metrics.json; no
     checkpoint, recording or map image) copied from results_dir into dest, in this layout, so
     that dest alone rebuilds the tables (rce-bench table NAME results_dir=DEST) and Figure 3
     (rce-bench figure3 ENV results_dir=DEST) where the run folders are gone:
@@ -363,6 +366,36 @@ def write_map_cell(run: str | Path, cell: dict) -> None:
         with open(tmp, "wb") as f:     # a file object: np.savez would add .npz to a path
             np.savez_compressed(f, **arrays)
     atomic_write(Path(run) / MAP_CELL, write)
+
+
+def append_replan(run: str | Path, entry: dict) -> None:
+    """One more line of the run's replans.jsonl (the whole file rewritten atomically: a kill
+    leaves the old file or the new one)."""
+    path = Path(run) / REPLANS
+    old = path.read_text() if path.is_file() else ""
+    atomic_write_text(path, old + json.dumps(entry, sort_keys=True) + "\n")
+
+
+def read_replans(run: str | Path) -> list[dict]:
+    """The entries of the run's replans.jsonl, oldest first ([] where there is none); ValueError
+    naming the file and line where one is not a JSON object with settings and success."""
+    path = Path(run) / REPLANS
+    if not path.is_file():
+        return []
+    entries = []
+    for number, line in enumerate(path.read_text().splitlines(), 1):
+        if not line.strip():
+            continue
+        try:
+            entry = json.loads(line)
+        except ValueError as e:
+            raise ValueError(f"{path}, line {number}: not JSON ({e})") from None
+        if not isinstance(entry, dict) or not isinstance(entry.get("settings"), list) \
+                or not isinstance(entry.get("success"), (int, float)):
+            raise ValueError(f"{path}, line {number}: not a re-plan entry (an object with "
+                             f"'settings', a list, and 'success', a number)")
+        entries.append(entry)
+    return entries
 
 
 def read_map_cell(run: str | Path) -> dict | None:

@@ -8,6 +8,10 @@
         each run's model planning 20 episodes instead of one; several runs end with one line per
         (env, model, variant, noise, profile, precision): episodes that succeed, pooled over
         the runs, and the seeds' mean success and planning loss
+    rce-bench diagnose DIR ... --replans [--base plan.episodes=20]
+        the re-plans stored in the runs' replans.jsonl (each --replan appends one; `archive`
+        keeps them, so a records folder without checkpoints will do), per group of runs and
+        setting, each setting against the base on the same runs: the paired t-test's p
     rce-bench diagnose RUN_DIR --eigenmap overlap knn:10 knn:20
         the eigenmap start's targets (env.eigenmap_graph, bench/learn/eigenmap.py) of the run's
         training set, per graph: R^2 of their affine read-out of each regression feature, the
@@ -253,10 +257,15 @@ REPLAN_KEYS = ("env.mpc_horizon", "profile.mpc_horizon", "profile.ilqr_iters", "
 def replan_with(run_dir: Path, overrides: list[str], out=sys.stdout) -> dict:
     """The run's planning episode again with planner settings changed (KEY=VALUE; keys under
     plan., env.mpc_horizon, profile.mpc_horizon, profile.ilqr_iters), the trained model unchanged,
-    scored on the true system: does the planner, not the model, hold a run back?"""
+    scored on the true system: does the planner, not the model, hold a run back? The result is
+    also appended to the run's replans.jsonl (rundirs.REPLANS, part of its record: `archive`
+    keeps it), from which `--replans` compares settings on the same runs once the checkpoints
+    are gone."""
+    from datetime import datetime, timezone
+
     from omegaconf import OmegaConf
 
-    from bench.runs import rundirs
+    from bench.runs import provenance, rundirs
     from bench.runs.replay import planning_generator, replan
     from bench.runs.run import Run
 
@@ -276,10 +285,128 @@ def replan_with(run_dir: Path, overrides: list[str], out=sys.stdout) -> dict:
               "episodes_succeeded": int(np.sum(episode.success)),
               "episodes": int(np.size(episode.success)), "label": _label(run.cfg),
               "identity": rundirs.identity(run.cfg, without=("seed",))}
+    rundirs.append_replan(run_dir, {
+        "settings": list(overrides), **{k: result[k] for k in REPLAN_RESULT_KEYS},
+        "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "cpu": provenance.cpu_model(), "commit": provenance.git_commit()})
     print(f"{run_dir} {' '.join(overrides) or '(as run)'}: plan loss {result['plan_loss']:.2f}, "
           f"success {result['success']:.2f}, final goal error {result['final_goal_error']:.2f}, "
           f"time in goal {result['time_in_goal']:.2f}", file=out)
     return result
+
+
+# what a stored re-plan keeps of its result (beside its settings, date, CPU and commit)
+REPLAN_RESULT_KEYS = ("plan_loss", "success", "final_goal_error", "time_in_goal",
+                      "episodes_succeeded", "episodes")
+
+
+def stored_replans(paths: list[Path]) -> list[dict]:
+    """The re-plans stored in runs' replans.jsonl, for run folders or folders of runs (a results
+    folder, a records folder: their runs need no checkpoint), as replan_with's results plus
+    "settings" (the overrides, sorted), "seed" and "run" (the folder); of a run re-planned twice
+    with the same settings, the latest. The identity is the run's own (without its seed), so
+    that one run's re-plans under several settings can be paired."""
+    from bench.runs import rundirs
+
+    folders = []
+    for path in paths:
+        if (Path(path) / rundirs.METRICS).is_file():
+            folders.append(Path(path))
+        else:
+            found = [f.path for f in rundirs.run_folders(path)]
+            if not found:
+                raise InputError(f"{path}: neither a run folder nor a folder of runs")
+            folders.extend(found)
+    results = []
+    for folder in folders:
+        try:
+            entries = rundirs.read_replans(folder)
+        except ValueError as e:
+            raise InputError(str(e)) from None
+        if not entries:
+            continue
+        cfg = rundirs.load_config(folder)
+        latest = {tuple(sorted(e["settings"])): e for e in entries}
+        for settings, e in latest.items():
+            results.append({**{k: e.get(k, np.nan) for k in REPLAN_RESULT_KEYS},
+                            "settings": settings, "seed": int(cfg.seed), "run": folder,
+                            "label": _label(cfg), "identity": rundirs.identity(cfg, without=("seed",))})
+    return results
+
+
+def _groups(results: list[dict]) -> list[tuple[str, list[dict]]]:
+    """The results grouped by identity (runs that differ only in their seed), each group named
+    by its label and, where groups share a label, by the settings in which they differ."""
+    import json
+
+    from bench.runs import rundirs
+
+    groups: dict[str, list[dict]] = {}
+    for r in results:
+        groups.setdefault(json.dumps(r["identity"], sort_keys=True, default=str), []).append(r)
+    flats = {key: rundirs.flatten(rs[0]["identity"]) for key, rs in groups.items()}
+    named = []
+    for key, rs in groups.items():
+        label, flat = rs[0]["label"], flats[key]
+        twins = [flats[k] for k, g in groups.items() if g[0]["label"] == label]
+        if len(twins) > 1:   # name the settings in which the groups of this label differ
+            label += "".join(f" {k}={flat.get(k, '-')}" for k in sorted({k for f in twins for k in f})
+                             if any(f.get(k, "-") != flat.get(k, "-") for f in twins))
+        named.append((label, rs))
+    return named
+
+
+def _pooled(rs: list[dict]) -> tuple[str, np.ndarray]:
+    """Runs' episodes that succeed out of all (pooled), and the mean ± std over the runs of
+    their success rate, planning loss and time in goal; and their success rates."""
+    rate, loss, tig = (np.array([r.get(k, np.nan) for r in rs], float)
+                       for k in ("success", "plan_loss", "time_in_goal"))
+    spread = lambda a: f" ± {np.std(a, ddof=1):.2g}" if len(a) > 1 else ""  # noqa: E731
+    return (f"{sum(int(r['episodes_succeeded']) for r in rs)}/{sum(int(r['episodes']) for r in rs)} "
+            f"episodes succeed over {len(rs)} run(s); success per run {rate.mean():.2f}{spread(rate)}, "
+            f"planning loss {loss.mean():.4g}{spread(loss)}, time in goal {tig.mean():.2f}{spread(tig)}",
+            rate)
+
+
+def _p(p: float) -> str:
+    return f"{p:.3g}" if np.isfinite(p) else "-"
+
+
+def settings_comparison(results: list[dict], base: list[str] | None = None) -> list[str]:
+    """Per group of runs that differ only in their seed (a header line: its name as in
+    replan_summary, seeds and base), one line per re-plan setting: its pooled episodes and the
+    runs' means as in replan_summary, and, for every setting but the base, against the base on
+    the runs re-planned under both: the mean difference of their success rates, the paired
+    t-test's p (the same models under two planners: bench.report.tables.paired_p) and Welch's p
+    (bench.report.tables.welch_p, which treats the runs as independent). The base: `base` (the
+    overrides, in any order), else the group's setting with the fewest overrides."""
+    from bench.report.tables import paired_p, welch_p
+
+    want = tuple(sorted(base)) if base is not None else None
+    lines = []
+    for label, rs in _groups(results):
+        by_setting: dict[tuple, dict[int, dict]] = {}
+        for r in rs:
+            by_setting.setdefault(r["settings"], {})[r["seed"]] = r
+        order = sorted(by_setting, key=lambda s: (len(s), s))
+        reference = want if want is not None else order[0]
+        seeds = sorted({r["seed"] for r in rs})
+        lines.append(f"{label}: {len(seeds)} run(s), seeds {', '.join(map(str, seeds))}; "
+                     f"base {' '.join(reference) or '(as run)'}"
+                     + ("" if reference in by_setting else " (no run re-planned so)"))
+        for setting in order:
+            runs = by_setting[setting]
+            text, _ = _pooled(list(runs.values()))
+            line = f"  {' '.join(setting) or '(as run)'}: {text}"
+            if setting != reference and reference in by_setting:
+                both = sorted(set(runs) & set(by_setting[reference]))
+                a = np.array([runs[s]["success"] for s in both], float)
+                b = np.array([by_setting[reference][s]["success"] for s in both], float)
+                line += (f"; against the base on {len(both)} run(s): success "
+                         + (f"{(a - b).mean():+.2f}" if both else "-")
+                         + f", paired t-test p {_p(paired_p(a, b))}, Welch p {_p(welch_p(a, b))}")
+            lines.append(line)
+    return lines
 
 
 def _label(cfg) -> str:
@@ -296,34 +423,16 @@ def replan_summary(results: list[dict]) -> list[str]:
     of its runs' success rates against the first group's (bench.report.tables.welch_p: two-sided,
     unequal variances; "-" below 2 runs a side or without variance). Each group is named by its
     label and, where groups share a label, by the settings in which the groups differ."""
-    import json
-
     from bench.report.tables import welch_p
-    from bench.runs import rundirs
-    groups: dict[str, list[dict]] = {}
-    for r in results:
-        groups.setdefault(json.dumps(r["identity"], sort_keys=True, default=str), []).append(r)
-    flats = {key: rundirs.flatten(rs[0]["identity"]) for key, rs in groups.items()}
+
     lines, first = [], None
-    for key, rs in groups.items():
-        label, flat = rs[0]["label"], flats[key]
-        twins = [flats[k] for k, g in groups.items() if g[0]["label"] == label]
-        if len(twins) > 1:   # name the settings in which the groups of this label differ
-            label += "".join(f" {k}={flat.get(k, '-')}" for k in sorted({k for f in twins for k in f})
-                             if any(f.get(k, "-") != flat.get(k, "-") for f in twins))
-        rate, loss, tig = (np.array([r.get(k, np.nan) for r in rs])
-                           for k in ("success", "plan_loss", "time_in_goal"))
-        spread = lambda a: f" ± {np.std(a, ddof=1):.2g}" if len(a) > 1 else ""  # noqa: E731
-        line = (f"{label}: {sum(r['episodes_succeeded'] for r in rs)}/"
-                f"{sum(r['episodes'] for r in rs)} episodes succeed over {len(rs)} run(s); "
-                f"success per run {rate.mean():.2f}{spread(rate)}, planning loss "
-                f"{loss.mean():.4g}{spread(loss)}, time in goal {tig.mean():.2f}{spread(tig)}")
+    for label, rs in _groups(results):
+        text, rate = _pooled(rs)
+        line = f"{label}: {text}"
         if first is None:
             first = rate
         else:
-            p = welch_p(rate, first)
-            line += f"; success Welch p vs the first group {p:.3g}" if np.isfinite(p) else \
-                "; success Welch p vs the first group -"
+            line += f"; success Welch p vs the first group {_p(welch_p(rate, first))}"
         lines.append(line)
     return lines
 
@@ -383,6 +492,12 @@ def arguments(parser: argparse.ArgumentParser) -> None:
                         help="only recon and pred, decoded from the encoder's mean and from samples")
     parser.add_argument("--replan", nargs="*", metavar="KEY=VALUE", default=None,
                         help="only re-plan the run's episode with these planner settings")
+    parser.add_argument("--replans", action="store_true",
+                        help="only compare the re-plans stored in the runs' replans.jsonl (run "
+                             "folders, results or records folders): per setting, paired with the base")
+    parser.add_argument("--base", nargs="*", metavar="KEY=VALUE", default=None,
+                        help="with --replans: the setting the others are compared with (default: "
+                             "the one with the fewest overrides)")
     parser.add_argument("--eigenmap", nargs="+", metavar="GRAPH", default=None,
                         help="only the eigenmap start's targets of the run's training set, per "
                              "graph (overlap, knn:K), against the true state")
@@ -392,6 +507,18 @@ def run(args: argparse.Namespace) -> int:
     """The diagnostics asked for, run after run; InputError on a bad setting (bench.cli: exit 2)."""
     if args.steps < 1 or args.starts < 1:
         raise InputError("--steps and --starts must be >= 1")
+    if args.base is not None and not args.replans:
+        raise InputError("--base goes with --replans (the stored re-plans compared with it)")
+    if args.replans:
+        if args.replan is not None or args.eigenmap is not None or args.losses:
+            raise InputError("--replans compares stored re-plans: give it without --replan, "
+                             "--eigenmap or --losses")
+        results = stored_replans(args.runs)
+        if not results:
+            raise InputError(f"no stored re-plans (replans.jsonl) in {', '.join(map(str, args.runs))}: "
+                             "`rce-bench diagnose RUN --replan ...` makes them")
+        print("\n".join(settings_comparison(results, args.base)))
+        return 0
     replanned = []
     for run in args.runs:
         if args.replan is not None:
