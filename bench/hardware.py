@@ -6,6 +6,7 @@ reason in its metrics.json. `rce-bench run` checks the same thing first, before 
 """
 from __future__ import annotations
 
+from contextlib import contextmanager
 from pathlib import Path
 
 import torch
@@ -18,6 +19,17 @@ CPU_BF16_FLAGS = ("amx_bf16", "avx512_bf16")   # /proc/cpuinfo flags of CPUs wit
 
 class HardwareError(ConfigError):
     """The device or the precision a run asks for is not available on this machine."""
+
+
+@contextmanager
+def torch_threads(n: int):
+    """torch's intra-op threads set to n inside the block, restored after it (an exception too)."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
 
 
 def cpu_flags(path: Path = CPUINFO) -> set[str]:

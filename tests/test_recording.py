@@ -234,7 +234,7 @@ def test_figure3_rebuilds_from_an_archive_of_records_without_checkpoints(finishe
     records = tmp_path / "records"
     rundirs.archive(root, records)
     kept = rundirs.run_path(records, "smoke", "planar", "rce", 0, 0)
-    assert sorted(p.name for p in kept.iterdir()) == sorted(rundirs.RECORD)   # no checkpoint
+    assert sorted(p.name for p in kept.iterdir()) == sorted(set(rundirs.RECORD) - {rundirs.REPLANS})  # no checkpoint (nor re-plans: none made)
     original = figure3(root, "planar", out=tmp_path / "original.png").read_bytes()
     assert figure3(records, "planar", out=tmp_path / "archived.png").read_bytes() == original
 

@@ -11,6 +11,7 @@ import numpy as np
 import torch
 
 from bench.domains.base import Domain
+from bench.hardware import torch_threads
 
 MAP_STATES = 1024          # lattice size asked of the domain (planar keeps its free cells: 663)
 MAP_SEED = 20180409        # fallback map for domains without map_states: a fixed uniform draw
@@ -213,11 +214,17 @@ def probe_latents(model, domain, states: np.ndarray,
 def map_cell(model, domain) -> dict[str, np.ndarray]:
     """What a Figure 3 cell draws, for one trained model: the encoder means of the map's lattice
     of true states (latents [N, n_z]) and their colours ([N, 3]), and along the probe trajectory
-    the encoded latents and the model's open-loop prediction ([T+1, n_z] each)."""
+    the encoded latents and the model's open-loop prediction ([T+1, n_z] each). Computed on one
+    torch thread: on more threads a CPU's matmul may sum in another order (the AVX512 kernels of
+    2026-12-21's Intel Xeon differ in the last bits between 1 and 2 threads), and the cell a run
+    keeps must be bit for bit the one its checkpoint gives again in any process: Figure 3 drawn
+    from either is the same."""
     states = map_states(domain)
     p_states, p_actions = probe_trajectory(domain, states)
-    encoded, predicted = probe_latents(model, domain, p_states, p_actions)
-    return {"latents": encode_states(model, domain, states), "colors": map_colors(domain, states),
+    with torch_threads(1):
+        encoded, predicted = probe_latents(model, domain, p_states, p_actions)
+        latents = encode_states(model, domain, states)
+    return {"latents": latents, "colors": map_colors(domain, states),
             "encoded": encoded, "predicted": predicted}
 
 

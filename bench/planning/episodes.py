@@ -7,6 +7,7 @@ import numpy as np
 import torch
 
 from bench.config import derived_sizes
+from bench.hardware import torch_threads
 from bench.domains.base import Domain, success_from_trajectory
 from bench.planning.policies import Policy
 
@@ -77,10 +78,6 @@ def plan_episode(cfg, domain, entry, model, generator, device, progress=None, la
                                generator, device, latent_cov=latent_cov)
     # iLQR works on tiny matrices: extra threads only add synchronisation (measured: 1 thread
     # is faster and much steadier than 2 on a shared 2-core machine)
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
+    with torch_threads(1):
         episode = run_episodes(domain, policy, start, goal, sizes.T, rng, progress=progress)
-    finally:
-        torch.set_num_threads(threads)
     return episode, getattr(policy, "trace", {"state": [], "plan": []})
