@@ -89,10 +89,10 @@ def test_bf16_loss_is_close_to_fp32_loss():
 
 def test_auto_picks_bf16_where_the_cpu_has_bf16_units(monkeypatch):
     cpu = torch.device("cpu")
-    monkeypatch.setattr(hardware, "cpu_flags", lambda: {"avx2", "amx_bf16"})
+    monkeypatch.setattr(hardware, "cpu_flags", lambda *_: {"avx2", "amx_bf16"})
     assert resolve_precision("auto", cpu) == ("bf16", "precision auto: bf16 on cpu (this CPU has amx_bf16)")
     assert resolve_precision("bf16", cpu) == ("bf16", "")
-    monkeypatch.setattr(hardware, "cpu_flags", lambda: {"avx2"})
+    monkeypatch.setattr(hardware, "cpu_flags", lambda *_: {"avx2"})
     chosen, note = resolve_precision("auto", cpu)
     assert chosen == "fp32" and "neither amx_bf16 nor avx512_bf16" in note
     with pytest.raises(HardwareError, match="invalid value for precision: 'bf16' on cpu"):
@@ -101,7 +101,7 @@ def test_auto_picks_bf16_where_the_cpu_has_bf16_units(monkeypatch):
 
 
 def test_bf16_without_bf16_units_is_a_one_line_error_at_start(tmp_path, monkeypatch, capsys):
-    monkeypatch.setattr(hardware, "cpu_flags", lambda: set())
+    monkeypatch.setattr(hardware, "cpu_flags", lambda *_: set())
     assert main(["run", "model=rce", "profile=smoke", "precision=bf16", f"results_dir={tmp_path}"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "precision: 'bf16'" in err[0] and "valid here: fp32 or auto" in err[0]
@@ -109,7 +109,7 @@ def test_bf16_without_bf16_units_is_a_one_line_error_at_start(tmp_path, monkeypa
 
 
 def test_the_precision_is_recorded_and_part_of_the_runs_identity(tmp_path, monkeypatch, capsys):
-    monkeypatch.setattr(hardware, "cpu_flags", lambda: {"amx_bf16"})
+    monkeypatch.setattr(hardware, "cpu_flags", lambda *_: {"amx_bf16"})
     common = ["run", "model=rce", "profile=smoke", "progress=false", "threads=1",
               f"results_dir={tmp_path}"]
     assert main([*common, "precision=auto"]) == 0
@@ -124,7 +124,7 @@ def test_the_precision_is_recorded_and_part_of_the_runs_identity(tmp_path, monke
 
 def test_parallel_seeds_train_in_the_precision_auto_resolved(tmp_path, monkeypatch, capsys):
     """A group of seeds trained in one process gets the run's resolved precision, not 'auto'."""
-    monkeypatch.setattr(hardware, "cpu_flags", lambda: {"amx_bf16"})
+    monkeypatch.setattr(hardware, "cpu_flags", lambda *_: {"amx_bf16"})
     logs = {}
     for precision in ("auto", "fp32"):
         root = tmp_path / precision
@@ -154,3 +154,20 @@ def test_device_is_checked_where_the_run_executes_not_where_a_sweep_is_submitted
     # the local run keeps its early check
     assert main(["run", "model=rce", "profile=smoke", "device=cuda",
                  f"results_dir={tmp_path / 'other'}"]) == 2
+
+
+def test_a_run_flushes_denormals_to_zero_and_records_it(tmp_path):
+    """Denormal weights (PCC's weight decay makes them) slow an Intel CPU's matmuls ~10x;
+    a run reads and writes them as zero (bench.hardware.flush_denormals) and says so."""
+    supported = torch.set_flush_denormal(False)
+    if supported:                                    # below fp32's smallest normal, 1.2e-38
+        assert float(torch.tensor([1e-40]) * 1.0) != 0.0
+    try:
+        assert main(["run", "model=e2c", "profile=smoke", "profile.epochs=1", "progress=false",
+                     "threads=1", "record=false", f"results_dir={tmp_path}"]) == 0
+        run = tmp_path / "runs" / "smoke" / "planar" / "e2c" / "noise=0" / "seed=0"
+        assert json.loads((run / "metrics.json").read_text())["versions"]["flush_denormal"] is supported
+        if supported:                                # x86: the run's process now flushes
+            assert float(torch.tensor([1e-40]) * 1.0) == 0.0
+    finally:
+        torch.set_flush_denormal(False)

@@ -26,7 +26,7 @@ from bench.domains import build_domain
 from bench.metrics import catalog
 from bench.learn.eigenmap import eigenmap, fit_encoder_to
 from bench.planning.episodes import plan_episode
-from bench.hardware import HardwareError, resolve_device, resolve_precision
+from bench.hardware import HardwareError, flush_denormals, resolve_device, resolve_precision
 from bench.metrics.evaluate import latent_means, linear_r2, planning_inputs, prediction_losses
 from bench.io import check_writable
 from bench.learn.models import MODELS
@@ -232,6 +232,7 @@ def _begin(cfg) -> _Build | dict:
             log.info("already done: %s (overwrite=true to redo)", existing)
             return metrics
     torch.set_num_threads(cfg.threads or os.cpu_count() or 1)
+    flushed = flush_denormals()
     torch.manual_seed(cfg.seed)
     run = _Build.from_config(cfg, device, path=final)   # raises on bad model.params: before any write
     run.metrics = {"model": cfg.model.name, "env": cfg.env.name, "noise": float(cfg.noise),
@@ -239,7 +240,7 @@ def _begin(cfg) -> _Build | dict:
                    "reason": None, "rules": run.domain.rules(),
                    **{k: None for k in catalog.names(recorded=True)},
                    "train_seconds": 0.0, "plan_seconds": 0.0, "data_seconds": 0.0,
-                   "versions": versions(), "sizes": run.sizes.__dict__, "precision": cfg.precision,
+                   "versions": {**versions(), "flush_denormal": flushed}, "sizes": run.sizes.__dict__, "precision": cfg.precision,
                    "parallel_seeds": int(cfg.train.parallel_seeds) if entry.learned else 1}
     run.stage = stage_dir(final)
     run.resume = _resume_state(run.stage, cfg)

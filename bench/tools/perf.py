@@ -353,8 +353,11 @@ def run(opts: dict, stream=None) -> dict:
     import torch
 
     stream = stream or sys.stdout
+    from bench.hardware import flush_denormals
+
     threads = opts["threads"] or os.cpu_count() or 1
     torch.set_num_threads(threads)
+    flush_denormals()                      # as a run does (bench.runs.runner)
     device = torch.device(opts["device"])
     if device.type == "cuda" and not torch.cuda.is_available():
         raise PerfError("device=cuda, but torch sees no CUDA GPU here; valid: device=cpu")
