@@ -112,7 +112,26 @@ def test_the_rollout_term_trains_on_longer_samples_when_asked(tmp_path):
     (["model=e2c", "+model.params.variant=x"],
      "unknown e2c variant 'x'; valid: exact, public_kl, decode_mean, kl_target_stop_grad"),
 ])
-def test_bad_input_is_one_clear_line_with_exit_2_and_writes_nothing(tmp_path, args, needle):
+def test_bad_input_is_one_clear_line_with_exit_2_and_writes_nothing(tmp_path, capsys, args, needle):
+    # in the test's process (bench.cli.main, what the command runs): a subprocess per case cost
+    # ~5 s of imports each; test_bad_input_through_the_real_command below keeps three cases
+    # going through the real command
+    from bench.cli import main
+
+    assert main(["run", *args, "profile=smoke", f"results_dir={tmp_path / 'results'}"]) == 2
+    err = capsys.readouterr().err
+    assert needle in err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1
+    runs = tmp_path / "results" / "runs"
+    assert not runs.exists() or not any(runs.rglob("*"))
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["model=foo"], "unknown model 'foo'; valid: e2c, oracle, random, rce"),
+    (["env.physics.goal_kappa=-1"], "planar goal_kappa must be a finite float >= 0"),
+    (["+model.params.bogus=1"], "do not fit its constructor"),
+])
+def test_bad_input_through_the_real_command(tmp_path, args, needle):
     out = rce_bench("run", *args, "profile=smoke", f"results_dir={tmp_path / 'results'}")
     assert out.returncode == 2
     assert needle in out.stderr

@@ -68,18 +68,20 @@ def test_truncated_checkpoint_is_a_clear_error_or_a_fresh_start(tmp_path):
     assert json.loads((final / "metrics.json").read_text())["status"] == "ok"
 
 
-def test_diverging_loss_fails_the_run_with_its_reason(tmp_path):
-    out = rce_bench("run", "model=e2c", "profile=smoke", "profile.lr=1e8", "profile.epochs=5",
-                    "progress=false", f"results_dir={tmp_path}")
-    assert out.returncode == 1
+def test_diverging_loss_fails_the_run_with_its_reason(tmp_path, capsys):
+    from bench.cli import main     # in this process: the subprocesses cost ~5 s each
+
+    args = ["run", "model=e2c", "profile=smoke", "profile.lr=1e8", "profile.epochs=5",
+            "progress=false", f"results_dir={tmp_path}"]
+    assert main(args) == 1
     run = tmp_path / "runs" / "smoke" / "planar" / "e2c" / "noise=0" / "seed=0"
     m = json.loads((run / "metrics.json").read_text())
     assert m["status"] == "failed" and "not finite" in m["reason"]
     assert isinstance(m["failed_epoch"], int) and m["plan_loss"] is None
     # a failed run is not "done": asking again redoes it rather than skipping it
-    again = rce_bench("run", "model=e2c", "profile=smoke", "profile.lr=1e8", "profile.epochs=5",
-                      "progress=false", f"results_dir={tmp_path}")
-    assert "already done" not in again.stderr
+    capsys.readouterr()
+    assert main(args) == 1
+    assert "already done" not in capsys.readouterr().err
 
 
 def test_same_config_and_seed_give_identical_data_logs_and_metrics(tmp_path):
@@ -157,14 +159,17 @@ def test_a_nearly_full_disk_fails_before_training(tmp_path, monkeypatch):
     assert not (tmp_path / "runs").exists()
 
 
-def test_cuda_without_a_gpu_and_bad_horizons_are_rejected_at_start(tmp_path):
+def test_cuda_without_a_gpu_and_bad_horizons_are_rejected_at_start(tmp_path, capsys):
     import torch
+
+    from bench.cli import main     # in this process (bench.cli.main is what the command runs)
 
     for args, needle in ((["profile.T=0"], "profile.T"), (["env.mpc_horizon=0"], "env.mpc_horizon"),
                          (["checkpoint_every=-1"], "checkpoint_every")):
-        out = rce_bench("run", "profile=smoke", *args, f"results_dir={tmp_path}")
-        assert out.returncode == 2 and needle in out.stderr, out.stderr
+        assert main(["run", "profile=smoke", *args, f"results_dir={tmp_path}"]) == 2
+        err = capsys.readouterr().err
+        assert needle in err, err
     if not torch.cuda.is_available():
-        out = rce_bench("run", "profile=smoke", "device=cuda", f"results_dir={tmp_path}")
-        assert out.returncode == 2 and "no CUDA GPU" in out.stderr
+        assert main(["run", "profile=smoke", "device=cuda", f"results_dir={tmp_path}"]) == 2
+        assert "no CUDA GPU" in capsys.readouterr().err
     assert not (tmp_path / "runs").exists()
