@@ -285,13 +285,17 @@ def replan_with(run_dir: Path, overrides: list[str], out=sys.stdout) -> dict:
               "episodes_succeeded": int(np.sum(episode.success)),
               "episodes": int(np.size(episode.success)), "label": _label(run.cfg),
               "identity": rundirs.identity(run.cfg, without=("seed",))}
-    rundirs.append_replan(run_dir, {
-        "settings": list(overrides), **{k: result[k] for k in REPLAN_RESULT_KEYS},
-        "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-        "cpu": provenance.cpu_model(), "commit": provenance.git_commit()})
     print(f"{run_dir} {' '.join(overrides) or '(as run)'}: plan loss {result['plan_loss']:.2f}, "
           f"success {result['success']:.2f}, final goal error {result['final_goal_error']:.2f}, "
           f"time in goal {result['time_in_goal']:.2f}", file=out)
+    try:
+        rundirs.append_replan(run_dir, {
+            "settings": list(overrides), **{k: result[k] for k in REPLAN_RESULT_KEYS},
+            "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+            "cpu": provenance.cpu_model(), "commit": provenance.git_commit()})
+    except OSError as e:      # the result is printed above; only its copy in the run is lost
+        print(f"rce-bench diagnose: could not keep the re-plan in {run_dir / rundirs.REPLANS}: {e}",
+              file=sys.stderr)
     return result
 
 
