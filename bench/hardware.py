@@ -27,7 +27,7 @@ def flush_denormals() -> bool:
     weight decay and a reconstruction-only warm-up (PCC's recipe, profile.weight_decay=1e-3
     profile.warmup_epochs=100) a quarter of planar's first encoder layer decays into denormals
     within 40 epochs, and on that day's Intel Xeon its matmuls then ran ~10x slower (an epoch
-    from 1.8 s to ~20 s); AMD's EPYC had not shown it. A value that small is zero to every
+    from 1.4 s to ~20 s); AMD's EPYC had not shown it. A value that small is zero to every
     loss and metric here; what changes is only the last bits of such runs against a run made
     without it (runs record it: versions.flush_denormal)."""
     return bool(torch.set_flush_denormal(True))
