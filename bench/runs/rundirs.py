@@ -39,6 +39,9 @@ METRICS, CONFIG, CHECKPOINT, TRAIN_LOG = "metrics.json", "config.yaml", "checkpo
 MAP_CELL = "map_cell.npz"     # a learned run's Figure 3 cell (bench.metrics.latent_maps.map_cell), some kB
 MAP_CELL_KEYS = ("latents", "colors", "encoded", "predicted")
 REPLANS = "replans.jsonl"       # one line per `diagnose --replan` of the run: settings and result
+# the numbers a replans.jsonl entry keeps of its result, beside its settings (and date, CPU, commit)
+REPLAN_RESULT_KEYS = ("plan_loss", "success", "final_goal_error", "time_in_goal",
+                      "episodes_succeeded", "episodes")
 PARTIAL = ".partial"
 _NOISE, _SEED = re.compile(r"noise=(.+)"), re.compile(r"seed=(\d+)")
 
@@ -378,7 +381,8 @@ def append_replan(run: str | Path, entry: dict) -> None:
 
 def read_replans(run: str | Path) -> list[dict]:
     """The entries of the run's replans.jsonl, oldest first ([] where there is none); ValueError
-    naming the file and line where one is not a JSON object with settings and success."""
+    naming the file and line where one is not a JSON object with settings (a list) and a number
+    for each of REPLAN_RESULT_KEYS."""
     path = Path(run) / REPLANS
     if not path.is_file():
         return []
@@ -390,10 +394,11 @@ def read_replans(run: str | Path) -> list[dict]:
             entry = json.loads(line)
         except ValueError as e:
             raise ValueError(f"{path}, line {number}: not JSON ({e})") from None
-        if not isinstance(entry, dict) or not isinstance(entry.get("settings"), list) \
-                or not isinstance(entry.get("success"), (int, float)):
+        if not isinstance(entry, dict) or not isinstance(entry.get("settings"), list) or not all(
+                isinstance(entry.get(k), (int, float)) for k in REPLAN_RESULT_KEYS):
             raise ValueError(f"{path}, line {number}: not a re-plan entry (an object with "
-                             f"'settings', a list, and 'success', a number)")
+                             f"'settings', a list, and a number for each of "
+                             f"{', '.join(REPLAN_RESULT_KEYS)})")
         entries.append(entry)
     return entries
 

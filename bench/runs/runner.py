@@ -240,7 +240,8 @@ def _begin(cfg) -> _Build | dict:
                    "reason": None, "rules": run.domain.rules(),
                    **{k: None for k in catalog.names(recorded=True)},
                    "train_seconds": 0.0, "plan_seconds": 0.0, "data_seconds": 0.0,
-                   "versions": {**versions(), "flush_denormal": flushed}, "sizes": run.sizes.__dict__, "precision": cfg.precision,
+                   "versions": {**versions(), "flush_denormal": flushed},
+                   "sizes": run.sizes.__dict__, "precision": cfg.precision,
                    "parallel_seeds": int(cfg.train.parallel_seeds) if entry.learned else 1}
     run.stage = stage_dir(final)
     run.resume = _resume_state(run.stage, cfg)

@@ -290,18 +290,13 @@ def replan_with(run_dir: Path, overrides: list[str], out=sys.stdout) -> dict:
           f"time in goal {result['time_in_goal']:.2f}", file=out)
     try:
         rundirs.append_replan(run_dir, {
-            "settings": list(overrides), **{k: result[k] for k in REPLAN_RESULT_KEYS},
+            "settings": list(overrides), **{k: result[k] for k in rundirs.REPLAN_RESULT_KEYS},
             "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
             "cpu": provenance.cpu_model(), "commit": provenance.git_commit()})
     except OSError as e:      # the result is printed above; only its copy in the run is lost
         print(f"rce-bench diagnose: could not keep the re-plan in {run_dir / rundirs.REPLANS}: {e}",
               file=sys.stderr)
     return result
-
-
-# what a stored re-plan keeps of its result (beside its settings, date, CPU and commit)
-REPLAN_RESULT_KEYS = ("plan_loss", "success", "final_goal_error", "time_in_goal",
-                      "episodes_succeeded", "episodes")
 
 
 def stored_replans(paths: list[Path]) -> list[dict]:
@@ -330,11 +325,12 @@ def stored_replans(paths: list[Path]) -> list[dict]:
         if not entries:
             continue
         cfg = rundirs.load_config(folder)
+        run = {"seed": int(cfg.seed), "run": folder, "label": _label(cfg),
+               "identity": rundirs.identity(cfg, without=("seed",))}
         latest = {tuple(sorted(e["settings"])): e for e in entries}
         for settings, e in latest.items():
-            results.append({**{k: e.get(k, np.nan) for k in REPLAN_RESULT_KEYS},
-                            "settings": settings, "seed": int(cfg.seed), "run": folder,
-                            "label": _label(cfg), "identity": rundirs.identity(cfg, without=("seed",))})
+            results.append({**{k: e[k] for k in rundirs.REPLAN_RESULT_KEYS},
+                            "settings": settings, **run})
     return results
 
 

@@ -352,9 +352,9 @@ def bench_e2e(profile: str, device: str, threads: int, precision: str = "fp32") 
 def run(opts: dict, stream=None) -> dict:
     import torch
 
-    stream = stream or sys.stdout
     from bench.hardware import flush_denormals
 
+    stream = stream or sys.stdout
     threads = opts["threads"] or os.cpu_count() or 1
     torch.set_num_threads(threads)
     flush_denormals()                      # as a run does (bench.runs.runner)
