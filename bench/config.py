@@ -17,7 +17,7 @@ from omegaconf import MISSING
 
 REPO_ROOT = Path(__file__).resolve().parent.parent   # the checkout: conf/, requirements.lock
 CONF_DIR = REPO_ROOT / "conf"
-GROUPS = ("model", "env", "profile", "experiment")
+GROUPS = ("model", "env", "profile", "planner", "experiment")
 
 
 class InputError(ValueError):

@@ -101,15 +101,27 @@ def calibrate(cfg, seeds: int = 20) -> dict:
     return {"env": cfg.env.name, "profile": cfg.profile.name, "seeds": seeds,
             "noise": noise_levels, "ladder": list(LADDER), "counts": counts,
             "kappa": good[0] if good else LADDER[-1], "criterion_met": bool(good),
-            "code": git_commit()}
+            "planner": oracle_planner(cfg), "code": git_commit()}
+
+
+def oracle_planner(cfg) -> dict:
+    """The settings of the planner the oracle's episodes ran under (the latent cost is not the
+    oracle's: it plans on the true cost): a kappa holds for that planner."""
+    from bench.config import derived_sizes
+
+    return {"initial_guesses": int(cfg.plan.initial_guesses),
+            "mpc_horizon": derived_sizes(cfg).mpc_horizon, "ilqr_iters": int(cfg.profile.ilqr_iters)}
 
 
 def markdown(result: dict) -> str:
     seeds = result["seeds"]
     oracle_min, random_max = thresholds(seeds)
     head = "| noise | " + " | ".join(f"kappa {k:g}" for k in result["ladder"]) + " |"
+    planner = result.get("planner")
+    under = (f" (the oracle's planner: {planner['initial_guesses']} initial guesses, look-ahead "
+             f"{planner['mpc_horizon']}, {planner['ilqr_iters']} iLQR iterations)" if planner else "")
     lines = [f"{result['env']}, profile {result['profile']}, seeds 0-{seeds - 1}: oracle / random "
-             f"successes of {seeds} per noise level and kappa", "", head,
+             f"successes of {seeds} per noise level and kappa{under}", "", head,
              "|---:|" + "---:|" * len(result["ladder"])]
     for noise in result["noise"]:
         cells = [f"{result['counts'][f'oracle noise={noise:g} kappa={k:g}']} / "
