@@ -13,5 +13,7 @@ physics:
   # `rce-bench calibrate experiment=table2 env=pendulum_lift` (quick, seeds 0-19, 2026-12-18):
   # oracle / random successes of 20 at noise 0, 1, 2: 20 / 1, 20 / 0, 20 / 3 for kappa 0 to 3
   # (kappa 4: 20 / 4 at noise 2), so kappa 0 as the pendulum's; the random policy now lifts in a
-  # few episodes (results/reference/calibration/pendulum_lift.md)
+  # few episodes (results/reference/calibration/pendulum_lift.md). Again on 2026-12-22 under its
+  # own planner (PCC's, conf/planner/pendulum_lift.yaml: 6 guesses, look-ahead 10, 4 iterations):
+  # the same counts, kappa 0 holds
   goal_kappa: 0.0
