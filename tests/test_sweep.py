@@ -251,3 +251,18 @@ def test_a_sweep_prints_one_line_per_finished_run_and_keeps_each_runs_log_in_a_f
     assert "Warning" not in out.stdout + out.stderr
     log = tmp_path / "sweeps" / "logs" / "smoke" / "planar" / "rce" / "noise=0" / "seed=0.log"
     assert "generating the planar train split" in log.read_text() and "status=ok" in log.read_text()
+
+
+def test_a_sweeps_jobs_plan_with_their_domains_planner(tmp_path):
+    # pendulum_lift's own planner (conf/planner/pendulum_lift.yaml: PCC's) reaches the launcher's
+    # jobs, which compose their configs again; the command line's keys still win over it
+    args = [sys.executable, "-m", "bench.cli", "sweep", "experiment=table2", "env=pendulum_lift",
+            "profile=smoke", "model=oracle", "noise=0", "seed=0", "env.mpc_horizon=3",
+            f"results_dir={tmp_path}"]
+    done = subprocess.run(args, cwd=ROOT, env=cli_env(), capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    (run,) = finished_runs(tmp_path)
+    from bench.runs.rundirs import read_config
+    cfg = read_config(run)
+    assert (cfg.plan.initial_guesses, cfg.plan.latent_cost, cfg.profile.ilqr_iters) == (6, "fixed", 4)
+    assert cfg.env.mpc_horizon == 3
