@@ -20,7 +20,7 @@
     rce-bench archive RESULTS_DIR DEST     each finished run's record (metrics, config, train
                                            log, map cell) copied into DEST, which alone
                                            rebuilds tables and figure3
-    rce-bench diagnose RUN_DIR ... [--replan KEY=VALUE ...] [--losses] [--eigenmap GRAPH ...]
+    rce-bench diagnose RUN_DIR ... [--replan KEY=VALUE|planner=NAME ...] [--losses] [--eigenmap GRAPH ...]
                                            a learned run's model against its planner: latent map,
                                            open-loop drift, the episode re-planned (bench/tools/diagnose.py)
     rce-bench planar-maps RUN_DIR ... | --data RESULTS_DIR SEED [NOISE]

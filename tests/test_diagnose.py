@@ -143,6 +143,19 @@ def test_replanning_as_run_gives_the_runs_episode_and_other_settings_apply(tmp_p
     (alone,) = replan_summary([same, {**same, "plan_loss": same["plan_loss"] + 2}])
     assert alone.startswith(f"{same['label']}: ")   # one group: the label alone
     assert f"planning loss {same['plan_loss'] + 1:.4g}" in alone
+    # planner=NAME is its preset's keys where they differ from the run's, kept as if spelled out
+    pcc = ["plan.latent_cost=fixed", "plan.latent_q=10", "plan.latent_r=1", "plan.initial_guesses=6",
+           "env.mpc_horizon=10", "profile.ilqr_iters=4"]
+    from bench.tools.diagnose import expand_planners
+    assert expand_planners(rundirs.load_config(run), ["planner=pcc"]) == pcc
+    assert expand_planners(rundirs.load_config(run), ["planner=pcc", "plan.latent_q=50", "plan.episodes=2"]) == \
+        [pcc[0], *pcc[2:], "plan.latent_q=50", "plan.episodes=2"]
+    assert expand_planners(rundirs.load_config(run), ["planner=standard"]) == []   # the run's own planner
+    by_name = replan_with(run, ["planner=pcc"], out=io.StringIO())
+    assert rundirs.read_replans(run)[-1]["settings"] == pcc
+    assert by_name["plan_loss"] == replan_with(run, pcc, out=io.StringIO())["plan_loss"]
+    with pytest.raises(ValueError, match="unknown planner; valid: pcc, pendulum_lift, standard"):
+        replan_with(run, ["planner=pc"], out=io.StringIO())
     with pytest.raises(ValueError, match="KEY one of"):
         replan_with(run, ["model.params.kl_lambda=1"], out=io.StringIO())
     with pytest.raises(ValueError, match="has no 'plan.nothing'"):

@@ -3,7 +3,8 @@
     rce-bench diagnose RUN_DIR [RUN_DIR ...] [--steps K] [--starts N]
     rce-bench diagnose --losses RUN_DIR ...   recon and pred from the mean and sampled z
     rce-bench diagnose RUN_DIR --replan env.mpc_horizon=30 plan.latent_q=10 ...
-        the run's episode re-planned with other planner settings, the model unchanged
+        the run's episode re-planned with other planner settings, the model unchanged;
+        planner=NAME (pcc, standard) stands for that preset's keys, stored as if spelled out
     rce-bench diagnose RUN_DIR ... --replan plan.episodes=20
         each run's model planning 20 episodes instead of one; several runs end with one line per
         (env, model, variant, noise, profile, precision): episodes that succeed, pooled over
@@ -260,10 +261,47 @@ def latent_costs(run, episode) -> dict:
 REPLAN_KEYS = ("env.mpc_horizon", "profile.mpc_horizon", "profile.ilqr_iters", "plan.")
 
 
+def planner_overrides(cfg, name: str) -> list[str]:
+    """`planner=NAME` on a run as the KEY=VALUE re-plan overrides it stands for: the settings of
+    that preset (conf/planner/NAME.yaml) composed for the run's env and profile, where they differ
+    from the run's (plan.episodes stays the run's). So planner=pcc on a planar run is the six keys
+    of PCC's planner, stored as if spelled out, and planner=standard on a pendulum_lift run gives
+    back the standard planner with pendulum's look-ahead."""
+    from omegaconf import OmegaConf
+
+    from bench.config import compose, group_options
+
+    if name not in group_options("planner"):
+        raise InputError(f"--replan planner={name}: unknown planner; valid: "
+                         f"{', '.join(group_options('planner'))}")
+    preset = compose([f"env={cfg.env.name}", f"profile={cfg.profile.name}", f"planner={name}"])
+    keys = [f"plan.{k}" for k in preset.plan if k != "episodes"]
+    keys += ["env.mpc_horizon", "profile.mpc_horizon", "profile.ilqr_iters"]
+    out = []
+    for key in keys:
+        value = OmegaConf.select(preset, key)
+        if value != OmegaConf.select(cfg, key, default=None):
+            text = "null" if value is None else f"{value:g}" if isinstance(value, float) else str(value)
+            out.append(f"{key}={text}")
+    return out
+
+
+def expand_planners(cfg, overrides: list[str]) -> list[str]:
+    """The re-plan overrides with each planner=NAME replaced by its keys (planner_overrides), in
+    place, and each key given once: the last value given wins (planner=pcc plan.latent_q=50)."""
+    expanded = []
+    for item in overrides:
+        key, _, value = item.partition("=")
+        expanded += planner_overrides(cfg, value) if key == "planner" else [item]
+    last = {item.partition("=")[0]: i for i, item in enumerate(expanded)}
+    return [item for i, item in enumerate(expanded) if last[item.partition("=")[0]] == i]
+
+
 def replan_with(run_dir: Path, overrides: list[str], out=None,
                 epoch: int | None = None) -> dict:
     """The run's planning episode again with planner settings changed (KEY=VALUE; keys under
-    plan., env.mpc_horizon, profile.mpc_horizon, profile.ilqr_iters), the trained model unchanged,
+    plan., env.mpc_horizon, profile.mpc_horizon, profile.ilqr_iters; or planner=NAME, a preset's
+    keys: expand_planners), the trained model unchanged,
     scored on the true system: does the planner, not the model, hold a run back? The result is
     also appended to the run's replans.jsonl (rundirs.REPLANS, part of its record: `archive`
     keeps it), from which `--replans` compares settings on the same runs once the checkpoints
@@ -278,10 +316,11 @@ def replan_with(run_dir: Path, overrides: list[str], out=None,
     from bench.runs.run import Run
 
     run = Run.from_folder(run_dir, epoch=epoch)
+    overrides = expand_planners(run.cfg, overrides)
     for item in overrides:
         key, sep, value = item.partition("=")
         if not sep or not any(key == k or (k.endswith(".") and key.startswith(k)) for k in REPLAN_KEYS):
-            raise InputError(f"--replan {item!r}: give KEY=VALUE with KEY one of "
+            raise InputError(f"--replan {item!r}: give planner=NAME or KEY=VALUE with KEY one of "
                              f"{', '.join(k + '*' if k.endswith('.') else k for k in REPLAN_KEYS)}")
         if OmegaConf.select(run.cfg, key, default="__missing__") == "__missing__":
             raise InputError(f"--replan {item!r}: the run's config has no {key!r}")
