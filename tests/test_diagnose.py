@@ -65,6 +65,9 @@ def test_a_runs_diagnosis_agrees_with_its_metrics(tmp_path):
     assert d["open_loop"][0] == d["encoder_floor"][0]       # step 0: the same encodings
     assert "planning episode: plan loss" in out.getvalue()
     assert f"plan loss {metrics['plan_loss']:.2f}" in out.getvalue()   # re-planned as the run
+    # the loss's two terms add up to it; the effort is a fraction of the torque limit
+    assert d["plan_state_term"] + d["plan_action_term"] == pytest.approx(metrics["plan_loss"], rel=1e-9)
+    assert d["plan_state_term"] > 0 and d["plan_action_term"] >= 0 and 0 <= d["action_effort"] <= 1
 
 
 def test_a_run_without_a_model_is_refused(tmp_path):

@@ -36,11 +36,18 @@ def score(domain: Domain, states: np.ndarray, goal: np.ndarray) -> dict[str, np.
             "time_in_goal": strict.mean(axis=0)}
 
 
+def planning_loss_terms(domain: Domain, states: np.ndarray, actions: np.ndarray,
+                        goal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The two sums of the planning loss, per episode [B]: the state term sum_{t=1}^{T}
+    (s_t - s_f)^T Q (s_t - s_f) and the action term sum_t u_{t-1}^T R u_{t-1}."""
+    d = states[1:] - goal[None]                                          # [T, B, ds]
+    return (np.einsum("tbi,ij,tbj->b", d, domain.cost_Q, d),
+            np.einsum("tbi,ij,tbj->b", actions, domain.cost_R, actions))
+
+
 def planning_loss(domain: Domain, states: np.ndarray, actions: np.ndarray, goal: np.ndarray) -> np.ndarray:
     """J = sum_{t=1}^{T} (s_t - s_f)^T Q (s_t - s_f) + u_{t-1}^T R u_{t-1} (Eq. 9), per episode [B]."""
-    d = states[1:] - goal[None]                                          # [T, B, ds]
-    state_cost = np.einsum("tbi,ij,tbj->b", d, domain.cost_Q, d)
-    action_cost = np.einsum("tbi,ij,tbj->b", actions, domain.cost_R, actions)
+    state_cost, action_cost = planning_loss_terms(domain, states, actions, goal)
     return state_cost + action_cost
 
 

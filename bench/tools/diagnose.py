@@ -148,6 +148,7 @@ def diagnose(run_dir: Path, steps: int = 10, n_starts: int = 200, out=None,
     out = sys.stdout if out is None else out
     from bench.metrics.evaluate import AffineReadout, latent_means
     from bench.metrics.latent_maps import encode_states
+    from bench.planning.episodes import planning_loss_terms
     from bench.runs.replay import planning_generator, replan
     from bench.runs.run import Run
 
@@ -195,7 +196,12 @@ def diagnose(run_dir: Path, steps: int = 10, n_starts: int = 200, out=None,
     goal_f = domain.regression_features(episode.goal)
     believed_distance = feature_error(read(believed[-1]), goal_f, spread)
     true_distance = feature_error(domain.regression_features(episode.states[-1]), goal_f, spread)
-    print(f"  planning episode: plan loss {float(np.mean(episode.plan_loss)):.2f}, success "
+    state_cost, action_cost = planning_loss_terms(domain, episode.states, episode.actions, episode.goal)
+    effort = float(np.mean(np.abs(episode.actions) / np.maximum(np.abs(domain.action_low),
+                                                                 np.abs(domain.action_high))))
+    print(f"  planning episode: plan loss {float(np.mean(episode.plan_loss)):.2f} (state term "
+          f"{float(np.mean(state_cost)):.2f}, action term {float(np.mean(action_cost)):.2f}; mean "
+          f"|u| / u_max {effort:.2f}), success "
           f"{float(np.mean(episode.success)):.2f}; distance to the goal (RMS / feature std) at T: "
           f"believed {believed_distance:.3f}, true {true_distance:.3f}", file=out)
     costs = latent_costs(run, episode)
@@ -211,7 +217,9 @@ def diagnose(run_dir: Path, steps: int = 10, n_starts: int = 200, out=None,
             **{k: v.tolist() for k, v in scales.items()},
             "knn_open_loop": knn_err, "knn_encoder_floor": knn_floor,
             "open_loop": pred_err, "encoder_floor": floor,
-            "believed_goal_distance": believed_distance, "true_goal_distance": true_distance}
+            "believed_goal_distance": believed_distance, "true_goal_distance": true_distance,
+            "plan_state_term": float(np.mean(state_cost)), "plan_action_term": float(np.mean(action_cost)),
+            "action_effort": effort}
 
 
 @torch.no_grad()
