@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import io
+import re
 
 import numpy as np
 import pytest
@@ -157,7 +158,8 @@ def test_replanning_as_run_gives_the_runs_episode_and_other_settings_apply(tmp_p
     by_name = replan_with(run, ["planner=pcc"], out=io.StringIO())
     assert rundirs.read_replans(run)[-1]["settings"] == pcc
     assert by_name["plan_loss"] == replan_with(run, pcc, out=io.StringIO())["plan_loss"]
-    with pytest.raises(ValueError, match="unknown planner; valid: pcc, pendulum_lift, standard"):
+    with pytest.raises(ValueError, match=re.escape("--replan planner=pc: unknown planner 'pc' (did you "
+                                                   "mean 'pcc'?); valid: pcc, pendulum_lift, standard")):
         replan_with(run, ["planner=pc"], out=io.StringIO())
     with pytest.raises(ValueError, match="KEY one of"):
         replan_with(run, ["model.params.kl_lambda=1"], out=io.StringIO())

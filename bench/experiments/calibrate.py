@@ -117,9 +117,9 @@ def markdown(result: dict) -> str:
     seeds = result["seeds"]
     oracle_min, random_max = thresholds(seeds)
     head = "| noise | " + " | ".join(f"kappa {k:g}" for k in result["ladder"]) + " |"
-    planner = result.get("planner")
+    planner = result["planner"]
     under = (f" (the oracle's planner: {planner['initial_guesses']} initial guesses, look-ahead "
-             f"{planner['mpc_horizon']}, {planner['ilqr_iters']} iLQR iterations)" if planner else "")
+             f"{planner['mpc_horizon']}, {planner['ilqr_iters']} iLQR iterations)")
     lines = [f"{result['env']}, profile {result['profile']}, seeds 0-{seeds - 1}: oracle / random "
              f"successes of {seeds} per noise level and kappa{under}", "", head,
              "|---:|" + "---:|" * len(result["ladder"])]

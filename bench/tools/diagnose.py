@@ -266,7 +266,7 @@ def latent_costs(run, episode) -> dict:
             "oracle_success": float(np.mean(oracle.success))}
 
 
-REPLAN_KEYS = ("env.mpc_horizon", "profile.mpc_horizon", "profile.ilqr_iters", "plan.")
+REPLAN_KEYS = ("plan.", "env.mpc_horizon", "profile.mpc_horizon", "profile.ilqr_iters")
 
 
 def planner_overrides(cfg, name: str) -> list[str]:
@@ -277,14 +277,17 @@ def planner_overrides(cfg, name: str) -> list[str]:
     back the standard planner with pendulum's look-ahead."""
     from omegaconf import OmegaConf
 
-    from bench.config import compose, group_options
+    from bench.config import UsageError, check_group_overrides, compose
 
-    if name not in group_options("planner"):
-        raise InputError(f"--replan planner={name}: unknown planner; valid: "
-                         f"{', '.join(group_options('planner'))}")
+    try:
+        check_group_overrides([f"planner={name}"])
+    except UsageError as err:
+        raise InputError(f"--replan planner={name}: {err}") from None
     preset = compose([f"env={cfg.env.name}", f"profile={cfg.profile.name}", f"planner={name}"])
-    keys = [f"plan.{k}" for k in preset.plan if k != "episodes"]
-    keys += ["env.mpc_horizon", "profile.mpc_horizon", "profile.ilqr_iters"]
+    keys = []
+    for k in REPLAN_KEYS:           # a prefix ("plan.") stands for each key below it
+        keys += [k + child for child in OmegaConf.select(preset, k[:-1])] if k.endswith(".") else [k]
+    keys.remove("plan.episodes")    # how many episodes is the re-plan's own choice
     out = []
     for key in keys:
         value = OmegaConf.select(preset, key)
