@@ -255,6 +255,59 @@ def test_stored_replans_compare_each_setting_with_the_base_on_the_same_runs(tmp_
     assert "replans.jsonl, line 3: not a re-plan entry" in capsys.readouterr().err
 
 
+def test_stored_replans_across_groups_compare_runs_trained_differently(tmp_path, capsys):
+    """diagnose --replans --across SETTING: the re-plans of that one setting, each group of runs
+    (trained otherwise alike but for the seed) against the first group of its model in the
+    order the folders come (Welch's p, as scipy's ttest_ind gives it); other settings left out;
+    a setting no run has, or --across without --replans or beside --base, is a one-line error."""
+    from scipy.stats import ttest_ind
+
+    from bench.config import compose
+    from bench.runs import rundirs
+    from bench.tools.diagnose import groups_comparison, stored_replans
+
+    rates = {("uniform", "rce"): [0.0, 0.05, 0.0], ("valid", "rce"): [0.5, 0.9, 0.7],
+             ("uniform", "e2c"): [0.2, 0.1, 0.0], ("valid", "e2c"): [0.1, 0.2, 0.1]}
+    for (data, model), rs in rates.items():
+        for seed, rate in enumerate(rs):
+            run = rundirs.run_path(tmp_path / data, "quick", "planar", model, 0, seed)
+            run.mkdir(parents=True)
+            rundirs.write_config(run, compose(["env=planar", f"model={model}", f"seed={seed}",
+                                               f"+env.physics.data_actions={data}"]))
+            rundirs.write_metrics(run, {"status": "ok"})
+            for settings, r in ((["plan.episodes=20"], rate), (["plan.latent_q=10", "plan.episodes=20"], 1.0)):
+                rundirs.append_replan(run, {"settings": settings, "success": r, "plan_loss": 10.0,
+                                            "time_in_goal": r / 2, "final_goal_error": 1.0,
+                                            "episodes": 20, "episodes_succeeded": round(20 * r)})
+    results = stored_replans([tmp_path / "uniform", tmp_path / "valid"])
+    lines = groups_comparison(results, ["plan.episodes=20"])
+    assert lines[0] == "setting plan.episodes=20:" and len(lines) == 5
+    by_group = {(d, m): next(l for l in lines[1:] if f"planar {m} noise 0" in l and f"data_actions={d}" in l)
+                for d, m in rates}
+    for model in ("rce", "e2c"):
+        assert "Welch p" not in by_group["uniform", model]          # each model's first group
+        p = ttest_ind(rates["valid", model], rates["uniform", model], equal_var=False).pvalue
+        assert by_group["valid", model].endswith(f"; success Welch p vs the first group {p:.3g}")
+    assert "6/60 episodes succeed over 3 run(s)" in by_group["uniform", "e2c"]   # 4 + 2 + 0 of 20
+    assert "42/60 episodes succeed" in by_group["valid", "rce"]      # 10 + 18 + 14 of 20
+    # a model's groups come together; the folders' order picks each model's first group
+    models = [("rce" if " rce " in l else "e2c") for l in lines[1:]]
+    assert models in (["rce", "rce", "e2c", "e2c"], ["e2c", "e2c", "rce", "rce"])
+    flipped = groups_comparison(stored_replans([tmp_path / "valid", tmp_path / "uniform"]), ["plan.episodes=20"])
+    assert "Welch p" in next(l for l in flipped if " rce " in l and "data_actions=uniform" in l)
+    assert main(["diagnose", str(tmp_path / "uniform"), str(tmp_path / "valid"), "--replans",
+                 "--across", "plan.episodes=20"]) == 0
+    assert capsys.readouterr().out.splitlines() == lines
+    for args, needle in ((["--replans", "--across", "plan.episodes=5"],
+                          "no stored re-plan has this setting; stored: plan.episodes=20; "
+                          "plan.episodes=20 plan.latent_q=10"),
+                         (["--across", "plan.episodes=20"], "--across goes with --replans"),
+                         (["--replans", "--across", "plan.episodes=20", "--base", "plan.episodes=20"],
+                          "give one of them")):
+        assert main(["diagnose", str(tmp_path / "uniform"), *args]) == 2
+        assert needle in capsys.readouterr().err
+
+
 def test_a_model_kept_at_an_epoch_is_diagnosed_and_replanned_as_that_epochs(tmp_path, capfd):
     """keep_checkpoints keeps the model of chosen epochs; `diagnose --epoch N` reads it back, and
     the model kept at the last epoch re-plans the run's own episode exactly (the same weights,

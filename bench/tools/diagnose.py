@@ -13,6 +13,10 @@
         the re-plans stored in the runs' replans.jsonl (each --replan appends one; `archive`
         keeps them, so a records folder without checkpoints will do), per group of runs and
         setting, each setting against the base on the same runs: the paired t-test's p
+    rce-bench diagnose DIR DIR ... --replans --across plan.episodes=20
+        the stored re-plans of one setting, group against group (runs trained differently:
+        data, recipe, budget), as the several-run --replan ends: each group's Welch p against
+        the first group of its domain, model and noise, in the order the folders are given
     rce-bench diagnose RUN_DIR --epoch 600 [--replan ...]
         any of the above (but --replans, --eigenmap) for the model kept at that epoch (a run made
         with keep_checkpoints=[...], finished or still training: its <seed>.partial folder):
@@ -489,22 +493,40 @@ def _label(cfg) -> str:
 def replan_summary(results: list[dict]) -> list[str]:
     """One line per group of replanned runs, the runs that differ only in their seed (their
     identity without the seed): episodes that succeed out of all (pooled), and the mean ± std
-    over the runs of their success rate and planning loss; from the second group on, the Welch p
-    of its runs' success rates against the first group's (bench.report.tables.welch_p: two-sided,
-    unequal variances; "-" below 2 runs a side or without variance). Each group is named by its
-    label and, where groups share a label, by the settings in which the groups differ."""
+    over the runs of their success rate and planning loss; for every group but the first of its
+    label (domain, model, noise, profile, precision), the Welch p of its runs' success rates
+    against that first group's (bench.report.tables.welch_p: two-sided, unequal variances; "-"
+    below 2 runs a side or without variance). The groups of a label come together, in the order of
+    their first run; each is named by its label and, where groups share a label, by the settings
+    in which the groups differ."""
     from bench.report.tables import welch_p
 
-    lines, first = [], None
-    for label, rs in _groups(results):
+    groups = _groups(results)
+    labels = list(dict.fromkeys(rs[0]["label"] for _, rs in groups))   # by first appearance
+    lines, first = [], {}
+    for label, rs in sorted(groups, key=lambda g: labels.index(g[1][0]["label"])):
         text, rate = _pooled(rs)
         line = f"{label}: {text}"
-        if first is None:
-            first = rate
+        if rs[0]["label"] not in first:
+            first[rs[0]["label"]] = rate
         else:
-            line += f"; success Welch p vs the first group {_p(welch_p(rate, first))}"
+            line += f"; success Welch p vs the first group {_p(welch_p(rate, first[rs[0]['label']]))}"
         lines.append(line)
     return lines
+
+
+def groups_comparison(results: list[dict], setting: list[str]) -> list[str]:
+    """The stored re-plans (stored_replans) made under one setting (the overrides, in any order;
+    a kept model's re-plans are settings of their own), compared group against group as
+    replan_summary does: for runs trained differently (data, recipe, budget) and re-planned
+    alike. InputError when no run was re-planned so, naming the settings that were."""
+    want = tuple(sorted(setting))
+    chosen = [r for r in results if r["settings"] == want]
+    if not chosen:
+        stored = sorted({" ".join(r["settings"]) or "(as run)" for r in results})
+        raise InputError(f"--across {' '.join(want) or '(nothing)'}: no stored re-plan has this "
+                         f"setting; stored: {'; '.join(stored)}")
+    return [f"setting {' '.join(want)}:"] + ["  " + line for line in replan_summary(chosen)]
 
 
 def eigenmap_r2(run_dir: Path, graphs: list[str], out=None) -> dict:
@@ -570,6 +592,10 @@ def arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--base", nargs="*", metavar="KEY=VALUE", default=None,
                         help="with --replans: the setting the others are compared with (default: "
                              "the one with the fewest overrides)")
+    parser.add_argument("--across", nargs="+", metavar="KEY=VALUE", default=None,
+                        help="with --replans: the re-plans of this one setting, group against "
+                             "group (runs trained differently), Welch p against the first group "
+                             "of the same domain, model and noise, in the order the folders come")
     parser.add_argument("--epoch", type=int, default=None, metavar="N",
                         help="the model kept at epoch N (a run made with keep_checkpoints=[...]) "
                              "instead of the final one; with the diagnosis, --replan or --losses")
@@ -584,6 +610,11 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--steps and --starts must be >= 1")
     if args.base is not None and not args.replans:
         raise InputError("--base goes with --replans (the stored re-plans compared with it)")
+    if args.across is not None and not args.replans:
+        raise InputError("--across goes with --replans (the stored re-plans of that setting)")
+    if args.across is not None and args.base is not None:
+        raise InputError("--across compares groups under one setting, --base settings within a "
+                         "group: give one of them")
     if args.epoch is not None and (args.replans or args.eigenmap is not None):
         raise InputError("--epoch picks a kept model: give it with the diagnosis, --replan or "
                          "--losses (--replans reads each entry's own epoch; --eigenmap uses no model)")
@@ -595,7 +626,8 @@ def run(args: argparse.Namespace) -> int:
         if not results:
             raise InputError(f"no stored re-plans (replans.jsonl) in {', '.join(map(str, args.runs))}: "
                              "`rce-bench diagnose RUN --replan ...` makes them")
-        print("\n".join(settings_comparison(results, args.base)))
+        print("\n".join(groups_comparison(results, args.across) if args.across is not None
+                        else settings_comparison(results, args.base)))
         return 0
     replanned = []
     for run in args.runs:
