@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from bench.cli import main
-from bench.tools.diagnose import KnnReadout, diagnose, feature_error
+from bench.tools.diagnose import KnnReadout, diagnose, feature_error, first_non_finite, rollout_latents
 from bench.metrics.evaluate import AffineReadout
 
 SMOKE = ["env=pendulum", "profile=smoke", "progress=false", "threads=1", "record=false"]
@@ -69,6 +69,20 @@ def test_a_runs_diagnosis_agrees_with_its_metrics(tmp_path):
     # the loss's two terms add up to it; the effort is a fraction of the torque limit
     assert d["plan_state_term"] + d["plan_action_term"] == pytest.approx(metrics["plan_loss"], rel=1e-9)
     assert d["plan_state_term"] > 0 and d["plan_action_term"] >= 0 and 0 <= d["action_effort"] <= 1
+
+
+def test_a_rollout_that_blows_up_is_named_by_the_step_it_stops_being_finite():
+    class Linear:                       # z_{t+1} = a z_t + u
+        def __init__(self, a):
+            self.a = a
+
+        def step(self, z, u):
+            return self.a * z + u
+
+    believed = rollout_latents(Linear(1e10), np.ones((2, 3)), np.zeros((6, 2, 3)))
+    assert believed.shape == (7, 2, 3)           # float32 overflows at 1e40, step 4
+    assert first_non_finite(believed) == 4 and np.isfinite(believed[3]).all()
+    assert first_non_finite(rollout_latents(Linear(0.5), np.ones((2, 3)), np.ones((6, 2, 3)))) is None
 
 
 def test_a_run_without_a_model_is_refused(tmp_path):

@@ -41,7 +41,8 @@ For each finished learned run (its checkpoint, re-planned as `rce-bench record` 
 3. the planning episode: the plan's actions rolled in the model from the start ("believed") against
    the true trajectory they produced; each read out as features and compared with the goal's.
    Believed near the goal and true far: the model is wrong. Believed far: the planner did not find
-   a plan in the model either;
+   a plan in the model either. A rollout that is not finite (the model's dynamics blow up over the
+   episode's open-loop steps) gives no believed distance: the step at which it stops being finite;
 4. the planner's latent cost of the episode's true trajectory and of the oracle's from the same
    start (both encoded), over the episode and over one look-ahead: does the latent cost itself
    prefer the oracle's swing-up to the model's failure?
@@ -128,6 +129,13 @@ def rollout_latents(model, z0: np.ndarray, actions: np.ndarray) -> np.ndarray:
     return torch.stack(out).double().numpy()
 
 
+def first_non_finite(trajectory: np.ndarray) -> int | None:
+    """The first step k of a rollout [K+1, ...] at which any value is not finite (a model whose
+    latent dynamics blow up over a long open-loop rollout), or None when all are finite."""
+    bad = ~np.isfinite(np.asarray(trajectory).reshape(len(trajectory), -1)).all(1)
+    return int(np.argmax(bad)) if bad.any() else None
+
+
 def open_loop(domain, model, starts: np.ndarray, z0: np.ndarray, steps: int,
               rng: np.random.Generator):
     """From true states `starts` [N, ds], whose observations' encodings are z0 [N, n_z] (the
@@ -198,7 +206,11 @@ def diagnose(run_dir: Path, steps: int = 10, n_starts: int = 200, out=None,
     believed = rollout_latents(model, encode_states(model, domain, episode.states[0]),
                                episode.actions)                                  # [T+1, B, n_z]
     goal_f = domain.regression_features(episode.goal)
+    diverged_at = first_non_finite(believed)
     believed_distance = feature_error(read(believed[-1]), goal_f, spread)
+    believed_text = (f"{believed_distance:.3f}" if diverged_at is None else
+                     f"none (the model's rollout of the plan is not finite from step {diverged_at} "
+                     f"of {len(believed) - 1})")
     true_distance = feature_error(domain.regression_features(episode.states[-1]), goal_f, spread)
     state_cost, action_cost = planning_loss_terms(domain, episode.states, episode.actions, episode.goal)
     effort = float(np.mean(np.abs(episode.actions) / np.maximum(np.abs(domain.action_low),
@@ -207,7 +219,7 @@ def diagnose(run_dir: Path, steps: int = 10, n_starts: int = 200, out=None,
           f"{float(np.mean(state_cost)):.2f}, action term {float(np.mean(action_cost)):.2f}; mean "
           f"|u| / u_max {effort:.2f}), success "
           f"{float(np.mean(episode.success)):.2f}; distance to the goal (RMS / feature std) at T: "
-          f"believed {believed_distance:.3f}, true {true_distance:.3f}", file=out)
+          f"believed {believed_text}, true {true_distance:.3f}", file=out)
     costs = latent_costs(run, episode)
     print(f"  the planner's latent cost of true trajectories from the same start (encoded): this "
           f"model's episode {costs['learned']:.4g}, the oracle's {costs['oracle']:.4g} (its plan "
@@ -221,7 +233,8 @@ def diagnose(run_dir: Path, steps: int = 10, n_starts: int = 200, out=None,
             **{k: v.tolist() for k, v in scales.items()},
             "knn_open_loop": knn_err, "knn_encoder_floor": knn_floor,
             "open_loop": pred_err, "encoder_floor": floor,
-            "believed_goal_distance": believed_distance, "true_goal_distance": true_distance,
+            "believed_goal_distance": believed_distance, "believed_diverged_at": diverged_at,
+            "true_goal_distance": true_distance,
             "plan_state_term": float(np.mean(state_cost)), "plan_action_term": float(np.mean(action_cost)),
             "action_effort": effort}
 
