@@ -515,16 +515,15 @@ def replan_summary(results: list[dict]) -> list[str]:
     from bench.report.tables import welch_p
 
     groups = _groups(results)
-    labels = list(dict.fromkeys(rs[0]["label"] for _, rs in groups))   # by first appearance
+    order = {}                          # label -> its rank of first appearance
+    for _, rs in groups:
+        order.setdefault(rs[0]["label"], len(order))
     lines, first = [], {}
-    for label, rs in sorted(groups, key=lambda g: labels.index(g[1][0]["label"])):
+    for name, rs in sorted(groups, key=lambda g: order[g[1][0]["label"]]):   # stable
         text, rate = _pooled(rs)
-        line = f"{label}: {text}"
-        if rs[0]["label"] not in first:
-            first[rs[0]["label"]] = rate
-        else:
-            line += f"; success Welch p vs the first group {_p(welch_p(rate, first[rs[0]['label']]))}"
-        lines.append(line)
+        base = first.setdefault(rs[0]["label"], rate)
+        lines.append(f"{name}: {text}" + ("" if base is rate else
+                                          f"; success Welch p vs the first group {_p(welch_p(rate, base))}"))
     return lines
 
 
